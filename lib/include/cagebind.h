@@ -1,0 +1,376 @@
+/*
+ * cagebind — cage-based deformation weights.
+ *
+ * The one public header of the engine. Conventions:
+ *   - every public symbol starts with cb_ / CB_;
+ *   - functions return a cb_result (0 = CB_OK) and, when given a non-NULL
+ *     cb_error, fill it with the code, the file, line or byte offset and a
+ *     message; errors are per call, the engine keeps no global error state;
+ *   - arrays are plain, caller-visible and row-major; coordinates are double
+ *     xyz triples; triangle indices are uint32_t triples, 0-based;
+ *   - option structs are zero-initialisable: zero means "default";
+ *   - everything the engine allocates for a caller is released by the
+ *     matching *_free function, which accepts NULL and zeroed structs.
+ */
+#ifndef CAGEBIND_H
+#define CAGEBIND_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define CB_VERSION "0.1.0"
+
+/* ------------------------------------------------------------------------ */
+/* Results and errors                                                        */
+
+typedef enum cb_result {
+    CB_OK = 0,
+    CB_ERR_NOMEM,       /* allocation failed */
+    CB_ERR_IO,          /* open/read/write failed (errno in message) */
+    CB_ERR_PARSE,       /* malformed input: syntax, bad token */
+    CB_ERR_TRUNCATED,   /* input ends before the header says it should */
+    CB_ERR_RANGE,       /* an index out of range */
+    CB_ERR_NONFINITE,   /* NaN or Inf coordinate */
+    CB_ERR_LIMIT,       /* a count above a configured limit */
+    CB_ERR_FORMAT,      /* unknown or unsupported format / variant */
+    CB_ERR_INVALID,     /* invalid argument or option */
+    CB_ERR_CAGE,        /* cage refused by validation (see cb_cage_report) */
+    CB_ERR_MISMATCH,    /* sizes that must agree do not */
+    CB_ERR_CANCELED,    /* the progress callback asked to stop */
+    CB_ERR_OPENCL,      /* an OpenCL call failed */
+    CB_ERR_UNSUPPORTED, /* feature not available (e.g. fp64 on a device) */
+    CB_ERR_INTERNAL,    /* a bug */
+    CB_RESULT_COUNT_
+} cb_result;
+
+/* Static English description of a code ("malformed input", ...). */
+const char *cb_strerror(cb_result r);
+
+typedef struct cb_error {
+    cb_result code;
+    long line;          /* 1-based text line, 0 when not applicable */
+    long long offset;   /* byte offset, -1 when not applicable */
+    char file[256];     /* source name (path or upload name), may be "" */
+    char message[512];  /* human-readable, precise: what and where */
+} cb_error;
+
+/* Formats err as "file:line: message" (or "file: byte N: message") into buf. */
+void cb_error_format(const cb_error *err, char *buf, size_t cap);
+
+/* ------------------------------------------------------------------------ */
+/* Meshes                                                                     */
+
+typedef struct cb_mesh {
+    size_t nverts;
+    double *verts;          /* 3 * nverts, xyz interleaved, file order */
+    size_t ntris;
+    uint32_t *tris;         /* 3 * ntris, 0-based */
+    /* What triangulation did on read (informational). */
+    size_t polys_split;     /* polygons with more than 3 corners */
+    size_t nonconvex_split; /* of which non-convex (ear-clipped) */
+} cb_mesh;
+
+/* Allocates verts and tris (uninitialised) for the given counts. */
+cb_result cb_mesh_alloc(cb_mesh *m, size_t nverts, size_t ntris);
+/* Deep copy; dst must not own memory. */
+cb_result cb_mesh_copy(cb_mesh *dst, const cb_mesh *src);
+void cb_mesh_free(cb_mesh *m);
+/* Axis-aligned bounds of all vertices; zeros for an empty mesh. */
+void cb_mesh_bbox(const cb_mesh *m, double lo[3], double hi[3]);
+/* Length of the bounding-box diagonal. */
+double cb_mesh_diagonal(const cb_mesh *m);
+/* Bounding-box diagonal of an arbitrary point array (3 * n doubles). */
+double cb_points_diagonal(const double *pts, size_t n);
+
+typedef enum cb_format {
+    CB_FMT_AUTO = 0,
+    CB_FMT_OBJ,
+    CB_FMT_OFF,
+    CB_FMT_PLY,
+    CB_FMT_STL,
+} cb_format;
+
+/* "obj", "off", "ply", "stl"; NULL for AUTO/unknown. */
+const char *cb_format_name(cb_format f);
+/* Parses "obj", "OFF", "model/obj", "application/ply", ... ; AUTO if unknown. */
+cb_format cb_format_from_name(const char *name);
+/* From a path's extension (case-insensitive); AUTO if unknown. */
+cb_format cb_format_from_path(const char *path);
+/* Sniffs content: "ply\n", "OFF", binary STL size rule, "solid ... facet",
+ * otherwise OBJ when it looks like text with v/f lines; AUTO if unknown. */
+cb_format cb_format_detect(const void *data, size_t size);
+
+typedef struct cb_read_options {
+    size_t max_vertices;     /* default 50,000,000 */
+    size_t max_faces;        /* default 100,000,000 (after triangulation) */
+    size_t max_face_degree;  /* corners of one polygon, default 65536 */
+} cb_read_options;
+
+/* Reads a mesh. fmt AUTO detects from content. name is used in messages.
+ * On failure *out is left zeroed and err names file, line/offset, problem. */
+cb_result cb_mesh_read_memory(const void *data, size_t size, cb_format fmt,
+                              const char *name, const cb_read_options *opt,
+                              cb_mesh *out, cb_error *err);
+/* Same, from a path; fmt AUTO uses the extension, then the content. */
+cb_result cb_mesh_read_file(const char *path, cb_format fmt,
+                            const cb_read_options *opt, cb_mesh *out,
+                            cb_error *err);
+
+/* Writers: OBJ, OFF (ascii), PLY (binary little endian). Vertex order kept.
+ * Coordinates are written with round-trip precision (%.17g) in text formats. */
+cb_result cb_mesh_write_file(const char *path, cb_format fmt, const cb_mesh *m,
+                             cb_error *err);
+/* Writes into a malloc'ed buffer (*data, *size); caller frees with free(). */
+cb_result cb_mesh_write_memory(cb_format fmt, const cb_mesh *m, void **data,
+                               size_t *size, cb_error *err);
+
+/* ------------------------------------------------------------------------ */
+/* Cage validation and inside/outside classification                          */
+
+typedef struct cb_check_options {
+    double degenerate_rel;  /* area tolerance relative to diag^2, default 1e-12 */
+    int no_fix_orientation; /* nonzero: report an inverted cage, do not flip */
+} cb_check_options;
+
+typedef struct cb_cage_report {
+    size_t nverts, ntris, nedges;
+    int closed;                  /* every edge in exactly two triangles */
+    size_t boundary_edges;       /* edges in one triangle */
+    size_t nonmanifold_edges;    /* edges in more than two triangles */
+    size_t nonmanifold_vertices; /* vertices whose fan is not one disc */
+    int edge_manifold, vertex_manifold;
+    int oriented;                /* every interior edge used once each way */
+    size_t misoriented_edges;
+    double volume;               /* signed, after any flip */
+    int inverted;                /* the input had negative volume */
+    int flipped;                 /* ... and it was flipped (reported fix) */
+    size_t degenerate_tris;
+    size_t duplicate_verts;      /* vertices at exactly the position of another */
+    size_t unused_verts;
+    size_t self_intersections;   /* intersecting non-adjacent triangle pairs */
+    size_t components;           /* edge-connected triangle components */
+    long euler;                  /* V - E + F over used vertices */
+    long genus;                  /* per closed orientable surface, summed; -1 if n/a */
+    int ok;                      /* usable as a cage */
+    char reason[256];            /* why not, when !ok ("" when ok) */
+    /* Filled by cb_cage_check_points / the CLI with --mesh. */
+    int has_points;
+    size_t inside, outside, on;
+} cb_cage_report;
+
+/* Validates a cage. When the cage is closed, manifold and consistently oriented
+ * but inverted, it is flipped in place (unless no_fix_orientation) and
+ * report->flipped is set. Returns CB_OK for a usable cage, CB_ERR_CAGE with
+ * report->reason (and err) when refused, other codes on internal failure. */
+cb_result cb_cage_check(cb_mesh *cage, const cb_check_options *opt,
+                        cb_cage_report *report, cb_error *err);
+
+/* Generalized winding number of a closed triangle mesh at p (1 inside). */
+double cb_winding_number(const cb_mesh *cage, const double p[3]);
+
+enum { CB_OUTSIDE = 0, CB_INSIDE = 1, CB_ON = 2 };
+/* Classifies n points (3n doubles): ON within tol_rel*diag of the surface,
+ * else by winding number. cls may be NULL; counts[3] gets the totals by class. */
+cb_result cb_classify_points(const cb_mesh *cage, const double *pts, size_t n,
+                             double tol_rel, uint8_t *cls, size_t counts[3],
+                             cb_error *err);
+
+/* ------------------------------------------------------------------------ */
+/* Binding: weights of every model point with respect to the cage             */
+
+typedef enum cb_method {
+    CB_METHOD_NONE = 0,
+    CB_METHOD_MVC,
+    CB_METHOD_GREEN,
+    CB_METHOD_HARMONIC,
+    CB_METHOD_IMVC,
+} cb_method;
+
+const char *cb_method_name(cb_method m);      /* "mvc", "green", ... */
+cb_method cb_method_from_name(const char *s); /* NONE if unknown */
+
+/* Dense weights, row-major npoints x ncols. Affine methods: ncols = C
+ * (one column per cage vertex). Green: ncols = C + F, phi columns first
+ * (one per cage vertex), then psi (one per cage triangle). */
+typedef struct cb_weights {
+    cb_method method;
+    size_t npoints;
+    size_t ncols;
+    size_t nphi;   /* = C */
+    size_t npsi;   /* = F for Green, 0 otherwise */
+    double *w;
+} cb_weights;
+
+cb_result cb_weights_alloc(cb_weights *w, cb_method m, size_t npoints,
+                           size_t nphi, size_t npsi);
+void cb_weights_free(cb_weights *w);
+
+/* Return nonzero to cancel. stage is a static string ("mvc", "green", ...). */
+typedef int (*cb_progress_fn)(void *user, const char *stage, size_t done,
+                              size_t total);
+
+typedef struct cb_bind_options {
+    cb_method method;
+    double tol_rel;           /* geometric tolerance relative to the cage's
+                                 diagonal, default 1e-10 */
+    cb_progress_fn progress;  /* may be NULL; called between chunks */
+    void *progress_user;
+    size_t chunk;             /* points per progress step, default 4096 */
+} cb_bind_options;
+
+/* Double-precision CPU reference, single thread.
+ * cage: a validated, outward-oriented closed cage. pts: 3*npts doubles.
+ * MVC: out->w rows are normalized mean value coordinates (Ju et al. 2005),
+ *      valid inside, outside and on the cage.
+ * Green: phi then psi (Lipman et al. 2008, Urago's closed form), exterior
+ *      points extended across a face so that every point reproduces itself.
+ * On error or cancel *out is left zeroed. */
+cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
+                      const cb_bind_options *opt, cb_weights *out,
+                      cb_error *err);
+
+/* One point, MVC: writes nv normalized weights into w. tol is absolute.
+ * unnorm, dist may be NULL; else they receive the unnormalized weights and
+ * the distances |v_i - p| (what interior-distance MVC needs). Returns 0, or
+ * 1 when p was on the cage surface (w is then the exact surface
+ * interpolation and unnorm is unset). */
+int cb_mvc_point(const double *cverts, size_t nv, const uint32_t *tris,
+                 size_t nt, const double p[3], double tol, double *w,
+                 double *unnorm, double *dist);
+
+/* One point, Green: writes nv phi and nt psi values (raw, no exterior
+ * extension). Face normals are outward unit normals of the triangles. */
+void cb_green_point(const double *cverts, size_t nv, const uint32_t *tris,
+                    size_t nt, const double p[3], double tol, double *phi,
+                    double *psi);
+
+/* ------------------------------------------------------------------------ */
+/* Deformation                                                                */
+
+typedef struct cb_deform_options {
+    int displacement;  /* nonzero: p' = p + W (V' - V) (needs rest points) */
+} cb_deform_options;
+
+/* Deforms with nframes deformed cages at once.
+ * rest_cage: the cage the weights were computed on (its triangles, and its
+ *            rest positions for Green stretch factors and displacement).
+ * deformed:  nframes * C * 3 doubles.
+ * rest_pts:  npoints * 3 doubles, needed only with displacement.
+ * out:       nframes * npoints * 3 doubles, caller-allocated.
+ * Affine methods: p' = W V'. Green: p' = Phi V' + Psi (s .* N'), with s the
+ * per-face stretch of Lipman et al. */
+cb_result cb_deform(const cb_weights *w, const cb_mesh *rest_cage,
+                    const double *deformed, size_t nframes,
+                    const double *rest_pts, const cb_deform_options *opt,
+                    double *out, cb_error *err);
+
+/* Green helpers: outward unit normals (3*F) of a cage with given vertex
+ * positions, and per-face stretch factors s_j between rest and deformed. */
+void cb_face_normals(const double *verts, const uint32_t *tris, size_t nt,
+                     double *normals);
+void cb_green_stretch(const double *rest, const double *deformed,
+                      const uint32_t *tris, size_t nt, double *s);
+
+/* ------------------------------------------------------------------------ */
+/* Measures (thesis chapter 5) and binding quality                             */
+
+typedef struct cb_histogram {
+    double lo, hi;      /* range of the bins */
+    size_t nbins;
+    size_t *counts;     /* nbins entries */
+} cb_histogram;
+
+typedef struct cb_measures {
+    double area;
+    double volume;           /* signed, divergence theorem */
+    size_t nverts;
+    double *gauss;           /* per vertex angle defect, 2pi - sum(angles) */
+    size_t nedges;           /* interior edges (two triangles) */
+    double *dihedral_cos;    /* per interior edge, n1 . n2 */
+    uint32_t *edges;         /* 2 * nedges vertex pairs (a < b), sorted */
+} cb_measures;
+
+cb_result cb_measure(const cb_mesh *m, cb_measures *out, cb_error *err);
+void cb_measures_free(cb_measures *m);
+/* Histogram of n values into nbins over [lo, hi] (values clamped). */
+cb_result cb_histogram_make(const double *v, size_t n, double lo, double hi,
+                            size_t nbins, cb_histogram *h);
+void cb_histogram_free(cb_histogram *h);
+
+typedef struct cb_quality {
+    size_t npoints;
+    double diag;             /* model bounding-box diagonal */
+    double err_mean, err_max;          /* |p - sum w v| (Green: + psi n) */
+    double err_mean_rel, err_max_rel;  /* divided by diag */
+    double pou_max;          /* max |sum_i w_i - 1| (phi for Green) */
+    double min_weight;
+    double neg_share;        /* share of negative entries */
+    double neg_mass_mean, neg_mass_max;  /* per point sum of |negative w| */
+    size_t outside;          /* points outside the cage (winding number) */
+    size_t on;               /* points on the cage surface */
+} cb_quality;
+
+/* Rest-pose quality of weights for pts (3*npts) against cage. */
+cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
+                             const double *pts, size_t npts, cb_quality *q,
+                             cb_error *err);
+
+/* ------------------------------------------------------------------------ */
+/* Weight files: NumPy .npy and a JSON sidecar                                */
+
+typedef enum cb_dtype { CB_DTYPE_F64 = 0, CB_DTYPE_F32 = 1 } cb_dtype;
+
+/* Builds a .npy header (version 1.0, or 2.0 when it does not fit) for a
+ * little-endian C-order array; writes it into buf (cap >= 128 is enough for
+ * shapes of up to 3 dimensions). *len gets the header size (a multiple of 64). */
+cb_result cb_npy_header(cb_dtype dt, const size_t *shape, int ndim, char *buf,
+                        size_t cap, size_t *len);
+/* Writes data (product of shape doubles, converted to dt) as .npy. */
+cb_result cb_npy_write(const char *path, cb_dtype dt, const double *data,
+                       const size_t *shape, int ndim, cb_error *err);
+/* Reads a .npy of '<f4', '<f8', '>f4', '>f8' (C or Fortran order, ndim 1..3)
+ * into a malloc'ed double array. shape gets up to 3 dims, *ndim the count. */
+cb_result cb_npy_read_memory(const void *data, size_t size, const char *name,
+                             double **out, size_t shape[3], int *ndim,
+                             cb_dtype *dt, cb_error *err);
+cb_result cb_npy_read(const char *path, double **out, size_t shape[3],
+                      int *ndim, cb_dtype *dt, cb_error *err);
+
+/* Content hash "sha256:<64 hex>" of bytes or of a file (out: 72 bytes). */
+void cb_sha256_hex(const void *data, size_t size, char out[72]);
+cb_result cb_sha256_file(const char *path, char out[72], cb_error *err);
+
+/* What a weight file's JSON sidecar records. */
+typedef struct cb_binding_meta {
+    cb_method method;
+    const char *params_json;  /* JSON object text of method parameters, or NULL */
+    const char *engine;       /* "cpu-fp64", "opencl-fp32", ... */
+    char mesh_hash[72];
+    char cage_hash[72];
+    const cb_mesh *cage;      /* embedded (vertices and triangles) */
+    size_t npoints, nphi, npsi;
+    cb_dtype dtype;
+    const cb_quality *quality;        /* may be NULL */
+    const cb_cage_report *cage_report; /* may be NULL */
+} cb_binding_meta;
+
+/* Writes the sidecar JSON. */
+cb_result cb_sidecar_write(const char *path, const cb_binding_meta *meta,
+                           cb_error *err);
+/* Reads a sidecar: fills method, counts, hashes and the embedded cage
+ * (cage_out owns its memory; free with cb_mesh_free). */
+cb_result cb_sidecar_read(const char *path, cb_method *method, size_t *npoints,
+                          size_t *nphi, size_t *npsi, cb_mesh *cage_out,
+                          char mesh_hash[72], char cage_hash[72],
+                          cb_error *err);
+/* The sidecar path for a weights path: "w.npy" -> "w.json" (else appends). */
+void cb_sidecar_path(const char *weights_path, char *out, size_t cap);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* CAGEBIND_H */

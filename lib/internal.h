@@ -1,0 +1,32 @@
+/* Engine-internal helpers shared by lib/ sources. Not installed. */
+#ifndef CB_INTERNAL_H
+#define CB_INTERNAL_H
+
+#include "cagebind.h"
+
+#include <stdarg.h>
+#include <stdlib.h>
+
+#if defined(__GNUC__)
+#define CB_PRINTF(a, b) __attribute__((format(printf, a, b)))
+#else
+#define CB_PRINTF(a, b)
+#endif
+
+/* Fills err (if non-NULL) and returns code, so callers can write
+ * `return cb_fail(err, CB_ERR_PARSE, name, line, -1, "bad token '%s'", t);` */
+cb_result cb_fail(cb_error *err, cb_result code, const char *file, long line,
+                  long long offset, const char *fmt, ...) CB_PRINTF(6, 7);
+
+/* Overflow-checked allocation of n elements of size sz; NULL on overflow
+ * or failure. Zero elements allocate one byte so NULL always means failure. */
+void *cb_alloc_array(size_t n, size_t sz);
+void *cb_calloc_array(size_t n, size_t sz);
+void *cb_realloc_array(void *p, size_t n, size_t sz);
+
+/* Reads a whole file into a malloc'ed buffer with a trailing NUL (not
+ * counted in *size). */
+cb_result cb_read_whole_file(const char *path, void **data, size_t *size,
+                             cb_error *err);
+
+#endif

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# Runs every test binary in BUILD/tests and every tests/cli_*.sh script,
+# then prints one summary line: "tests: N passed, N failed".
+# cmocka binaries report per test; shell scripts print TAP-style
+# "ok - ..." / "not ok - ..." lines.
+set -u
+BUILD=${1:?usage: tests/run.sh BUILD_DIR}
+here=$(cd "$(dirname "$0")" && pwd)
+export CB_TEST_BUILD="$BUILD"
+export CB_SOURCE_DIR="$(cd "$here/.." && pwd)"
+export LSAN_OPTIONS="suppressions=$here/lsan.supp:print_suppressions=0${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+export POCL_CACHE_DIR="${POCL_CACHE_DIR:-$BUILD/pocl-cache}"
+mkdir -p "$POCL_CACHE_DIR"
+
+passed=0 failed=0 failed_names=()
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+
+run_one() { # name, command...
+    local name=$1; shift
+    local start=$SECONDS
+    "$@" >"$log" 2>&1
+    local rc=$?
+    local p f
+    p=$(grep -E '^\[  PASSED  \] [0-9]+ test' "$log" | awk '{s+=$4} END {print s+0}')
+    f=$(grep -E '^\[  FAILED  \] [0-9]+ test' "$log" | awk '{s+=$4} END {print s+0}')
+    local tp tf
+    tp=$(grep -cE '^ok( |$)' "$log")
+    tf=$(grep -cE '^not ok( |$)' "$log")
+    p=$((p + tp)); f=$((f + tf))
+    if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi
+    if [ "$p" -eq 0 ] && [ "$f" -eq 0 ]; then f=1; echo "$name: ran no test" >>"$log"; fi
+    passed=$((passed + p)); failed=$((failed + f))
+    if [ "$f" -gt 0 ]; then
+        failed_names+=("$name")
+        echo "FAIL $name ($p passed, $f failed, rc=$rc, $((SECONDS - start))s)"
+        sed 's/^/    /' "$log" | tail -n 60
+    else
+        echo "ok   $name ($p passed, $((SECONDS - start))s)"
+    fi
+}
+
+for t in "$BUILD"/tests/test_*; do
+    [ -x "$t" ] || continue
+    case "$t" in *.o|*.d) continue;; esac
+    run_one "$(basename "$t")" "$t"
+done
+for s in "$here"/cli_*.sh; do
+    [ -f "$s" ] || continue
+    run_one "$(basename "$s")" bash "$s" "$BUILD"
+done
+
+echo
+[ "${#failed_names[@]}" -gt 0 ] && echo "failing: ${failed_names[*]}"
+echo "tests: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]

@@ -1,0 +1,321 @@
+#include "fixtures.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+cb_result fx_tetra(cb_mesh *m)
+{
+    static const double v[] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+    static const uint32_t t[] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3};
+    cb_result r = cb_mesh_alloc(m, 4, 4);
+    if (r) return r;
+    memcpy(m->verts, v, sizeof v);
+    memcpy(m->tris, t, sizeof t);
+    return CB_OK;
+}
+
+cb_result fx_cube(cb_mesh *m, double lo, double hi)
+{
+    char cell[] = "#";
+    cb_result r = fx_voxels(m, 1, 1, 1, cell);
+    if (r) return r;
+    for (size_t i = 0; i < 3 * m->nverts; i++) m->verts[i] = lo + (hi - lo) * m->verts[i];
+    return CB_OK;
+}
+
+static int filled(int nx, int ny, int nz, const char *c, int x, int y, int z)
+{
+    if (x < 0 || y < 0 || z < 0 || x >= nx || y >= ny || z >= nz) return 0;
+    char ch = c[x + nx * (y + ny * z)];
+    return ch != ' ' && ch != '.';
+}
+
+cb_result fx_voxels(cb_mesh *m, int nx, int ny, int nz, const char *cells)
+{
+    memset(m, 0, sizeof *m);
+    size_t gx = (size_t)nx + 1, gy = (size_t)ny + 1, gz = (size_t)nz + 1;
+    size_t ng = gx * gy * gz;
+    int32_t *remap = malloc(ng * sizeof *remap);
+    uint32_t *tris = NULL;
+    size_t nt = 0, cap = 0;
+    if (!remap) return CB_ERR_NOMEM;
+    for (size_t i = 0; i < ng; i++) remap[i] = -1;
+    size_t nv = 0;
+    /* For each filled cell and each of its 6 faces with an empty neighbour,
+     * emit the face as a quad counter-clockwise seen from outside. */
+    static const int dir[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+    /* Corner offsets of each face, CCW seen from outside. */
+    static const int quad[6][4][3] = {
+        {{0, 0, 0}, {0, 0, 1}, {0, 1, 1}, {0, 1, 0}},
+        {{1, 0, 0}, {1, 1, 0}, {1, 1, 1}, {1, 0, 1}},
+        {{0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}},
+        {{0, 1, 0}, {0, 1, 1}, {1, 1, 1}, {1, 1, 0}},
+        {{0, 0, 0}, {0, 1, 0}, {1, 1, 0}, {1, 0, 0}},
+        {{0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}},
+    };
+    for (int z = 0; z < nz; z++)
+        for (int y = 0; y < ny; y++)
+            for (int x = 0; x < nx; x++) {
+                if (!filled(nx, ny, nz, cells, x, y, z)) continue;
+                for (int f = 0; f < 6; f++) {
+                    if (filled(nx, ny, nz, cells, x + dir[f][0], y + dir[f][1], z + dir[f][2])) continue;
+                    uint32_t id[4];
+                    for (int k = 0; k < 4; k++) {
+                        size_t g = (size_t)(x + quad[f][k][0]) +
+                                   gx * ((size_t)(y + quad[f][k][1]) + gy * (size_t)(z + quad[f][k][2]));
+                        if (remap[g] < 0) remap[g] = (int32_t)nv++;
+                        id[k] = (uint32_t)remap[g];
+                    }
+                    if (nt + 2 > cap) {
+                        cap = cap ? 2 * cap : 64;
+                        uint32_t *nb = realloc(tris, 3 * cap * sizeof *tris);
+                        if (!nb) {
+                            free(tris);
+                            free(remap);
+                            return CB_ERR_NOMEM;
+                        }
+                        tris = nb;
+                    }
+                    uint32_t *t = tris + 3 * nt;
+                    t[0] = id[0], t[1] = id[1], t[2] = id[2];
+                    t[3] = id[0], t[4] = id[2], t[5] = id[3];
+                    nt += 2;
+                }
+            }
+    cb_result r = cb_mesh_alloc(m, nv, nt);
+    if (!r) {
+        for (size_t g = 0; g < ng; g++) {
+            if (remap[g] < 0) continue;
+            size_t x = g % gx, y = (g / gx) % gy, z = g / (gx * gy);
+            double *p = m->verts + 3 * (size_t)remap[g];
+            p[0] = (double)x, p[1] = (double)y, p[2] = (double)z;
+        }
+        if (nt) memcpy(m->tris, tris, 3 * nt * sizeof *tris);
+    }
+    free(tris);
+    free(remap);
+    return r;
+}
+
+cb_result fx_lshape(cb_mesh *m)
+{
+    /* y = 0 row first: "###" then "#.." then "#..": an L in the xy plane. */
+    return fx_voxels(m, 3, 3, 1, "####..#..");
+}
+
+cb_result fx_ushape(cb_mesh *m)
+{
+    /* legs at x = 0 and x = 2 for y = 0, 1; bridge along y = 2. */
+    return fx_voxels(m, 3, 3, 1, "#.##.####");
+}
+
+/* Icosphere by repeated midpoint subdivision, vertices projected on the sphere. */
+typedef struct edge_key { uint32_t a, b, mid; } edge_key;
+
+static uint32_t midpoint(edge_key *tab, size_t cap, double *v, size_t *nv, uint32_t a, uint32_t b)
+{
+    if (a > b) { uint32_t t = a; a = b; b = t; }
+    size_t h = ((size_t)a * 2654435761u + b) % cap;
+    while (tab[h].mid != UINT32_MAX) {
+        if (tab[h].a == a && tab[h].b == b) return tab[h].mid;
+        h = (h + 1) % cap;
+    }
+    uint32_t id = (uint32_t)(*nv)++;
+    double *p = v + 3 * (size_t)id;
+    for (int k = 0; k < 3; k++) p[k] = 0.5 * (v[3 * (size_t)a + k] + v[3 * (size_t)b + k]);
+    double l = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+    for (int k = 0; k < 3; k++) p[k] /= l;
+    tab[h].a = a, tab[h].b = b, tab[h].mid = id;
+    return id;
+}
+
+cb_result fx_icosphere(cb_mesh *m, int subdiv, double r)
+{
+    memset(m, 0, sizeof *m);
+    const double t = (1.0 + sqrt(5.0)) / 2.0;
+    const double base[12][3] = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                                {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+    static const uint32_t faces[20][3] = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11},
+                                          {1, 5, 9}, {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
+                                          {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8}, {3, 8, 9},
+                                          {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+    size_t nf = 20;
+    for (int s = 0; s < subdiv; s++) nf *= 4;
+    size_t nvmax = nf / 2 + 2;
+    double *v = malloc(3 * nvmax * sizeof *v);
+    uint32_t *f = malloc(3 * nf * sizeof *f);
+    uint32_t *g = malloc(3 * nf * sizeof *g);
+    edge_key *tab = NULL;
+    if (!v || !f || !g) goto nomem;
+    size_t nv = 12, cur = 20;
+    for (int i = 0; i < 12; i++) {
+        double l = sqrt(base[i][0] * base[i][0] + base[i][1] * base[i][1] + base[i][2] * base[i][2]);
+        for (int k = 0; k < 3; k++) v[3 * i + k] = base[i][k] / l;
+    }
+    memcpy(f, faces, sizeof faces);
+    for (int s = 0; s < subdiv; s++) {
+        size_t cap = 4 * cur + 7;
+        tab = malloc(cap * sizeof *tab);
+        if (!tab) goto nomem;
+        for (size_t i = 0; i < cap; i++) tab[i].mid = UINT32_MAX;
+        for (size_t i = 0; i < cur; i++) {
+            uint32_t a = f[3 * i], b = f[3 * i + 1], c = f[3 * i + 2];
+            uint32_t ab = midpoint(tab, cap, v, &nv, a, b);
+            uint32_t bc = midpoint(tab, cap, v, &nv, b, c);
+            uint32_t ca = midpoint(tab, cap, v, &nv, c, a);
+            uint32_t *o = g + 12 * i;
+            uint32_t q[12] = {a, ab, ca, b, bc, ab, c, ca, bc, ab, bc, ca};
+            memcpy(o, q, sizeof q);
+        }
+        free(tab);
+        tab = NULL;
+        uint32_t *sw = f; f = g; g = sw;
+        cur *= 4;
+    }
+    cb_result res = cb_mesh_alloc(m, nv, cur);
+    if (!res) {
+        for (size_t i = 0; i < 3 * nv; i++) m->verts[i] = r * v[i];
+        memcpy(m->tris, f, 3 * cur * sizeof *f);
+    }
+    free(v), free(f), free(g);
+    return res;
+nomem:
+    free(v), free(f), free(g), free(tab);
+    return CB_ERR_NOMEM;
+}
+
+void fx_rng_seed(fx_rng *r, unsigned long long seed) { r->s = seed * 0x9E3779B97F4A7C15ull + 1; }
+
+double fx_uniform(fx_rng *r)
+{
+    unsigned long long z = (r->s += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return (double)(z >> 11) * (1.0 / 9007199254740992.0);
+}
+
+cb_result fx_star_cage(cb_mesh *m, int subdiv, unsigned seed)
+{
+    cb_result r = fx_icosphere(m, subdiv, 1.0);
+    if (r) return r;
+    fx_rng g;
+    fx_rng_seed(&g, seed);
+    for (size_t i = 0; i < m->nverts; i++) {
+        double s = 0.7 + 0.6 * fx_uniform(&g);
+        for (int k = 0; k < 3; k++) m->verts[3 * i + k] *= s;
+    }
+    return CB_OK;
+}
+
+double *fx_points_in_box(size_t n, const double lo[3], const double hi[3],
+                         int (*keep)(const double p[3], void *user), void *user,
+                         unsigned long long seed)
+{
+    double *p = malloc((n ? 3 * n : 1) * sizeof *p);
+    if (!p) return NULL;
+    fx_rng g;
+    fx_rng_seed(&g, seed);
+    size_t got = 0, tries = 0;
+    while (got < n) {
+        if (++tries > 1000 * (n + 10)) {
+            free(p);
+            return NULL;
+        }
+        double q[3];
+        for (int k = 0; k < 3; k++) q[k] = lo[k] + (hi[k] - lo[k]) * fx_uniform(&g);
+        if (keep && !keep(q, user)) continue;
+        memcpy(p + 3 * got++, q, sizeof q);
+    }
+    return p;
+}
+
+static double point_triangle_distance(const double p[3], const double a[3], const double b[3], const double c[3])
+{
+    /* Ericson, Real-Time Collision Detection, 5.1.5 (closest point on triangle). */
+    double ab[3], ac[3], ap[3], q[3];
+    for (int k = 0; k < 3; k++) ab[k] = b[k] - a[k], ac[k] = c[k] - a[k], ap[k] = p[k] - a[k];
+#define DOT(u, v) ((u)[0] * (v)[0] + (u)[1] * (v)[1] + (u)[2] * (v)[2])
+    double d1 = DOT(ab, ap), d2 = DOT(ac, ap);
+    if (d1 <= 0 && d2 <= 0) { for (int k = 0; k < 3; k++) q[k] = a[k]; goto done; }
+    double bp[3];
+    for (int k = 0; k < 3; k++) bp[k] = p[k] - b[k];
+    double d3 = DOT(ab, bp), d4 = DOT(ac, bp);
+    if (d3 >= 0 && d4 <= d3) { for (int k = 0; k < 3; k++) q[k] = b[k]; goto done; }
+    double vc = d1 * d4 - d3 * d2;
+    if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+        double v = d1 / (d1 - d3);
+        for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
+        goto done;
+    }
+    double cp[3];
+    for (int k = 0; k < 3; k++) cp[k] = p[k] - c[k];
+    double d5 = DOT(ab, cp), d6 = DOT(ac, cp);
+    if (d6 >= 0 && d5 <= d6) { for (int k = 0; k < 3; k++) q[k] = c[k]; goto done; }
+    double vb = d5 * d2 - d1 * d6;
+    if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+        double w = d2 / (d2 - d6);
+        for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
+        goto done;
+    }
+    double va = d3 * d6 - d5 * d4;
+    if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+        double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
+        goto done;
+    }
+    {
+        double den = 1.0 / (va + vb + vc);
+        double v = vb * den, w = vc * den;
+        for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
+    }
+done:;
+    double d[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
+    return sqrt(DOT(d, d));
+#undef DOT
+}
+
+double fx_surface_distance(const cb_mesh *m, const double p[3])
+{
+    double best = INFINITY;
+    for (size_t t = 0; t < m->ntris; t++) {
+        const uint32_t *f = m->tris + 3 * t;
+        double d = point_triangle_distance(p, m->verts + 3 * (size_t)f[0], m->verts + 3 * (size_t)f[1],
+                                           m->verts + 3 * (size_t)f[2]);
+        if (d < best) best = d;
+    }
+    return best;
+}
+
+/* Winding number (Van Oosterom-Strackee solid angles), local to the fixtures
+ * so tests do not depend on the engine's implementation they check. */
+static double fx_winding(const cb_mesh *m, const double p[3])
+{
+    double sum = 0;
+    for (size_t t = 0; t < m->ntris; t++) {
+        double a[3], b[3], c[3];
+        for (int k = 0; k < 3; k++) {
+            a[k] = m->verts[3 * (size_t)m->tris[3 * t] + k] - p[k];
+            b[k] = m->verts[3 * (size_t)m->tris[3 * t + 1] + k] - p[k];
+            c[k] = m->verts[3 * (size_t)m->tris[3 * t + 2] + k] - p[k];
+        }
+        double la = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+        double lb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+        double lc = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+        double det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+                     a[2] * (b[0] * c[1] - b[1] * c[0]);
+        double den = la * lb * lc + (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * lc +
+                     (a[0] * c[0] + a[1] * c[1] + a[2] * c[2]) * lb +
+                     (b[0] * c[0] + b[1] * c[1] + b[2] * c[2]) * la;
+        sum += 2.0 * atan2(det, den);
+    }
+    return sum / (4.0 * M_PI);
+}
+
+int fx_keep_inside(const double p[3], void *user)
+{
+    const fx_inside_args *a = user;
+    if (fx_winding(a->cage, p) < 0.5) return 0;
+    return fx_surface_distance(a->cage, p) >= a->margin;
+}

@@ -1,0 +1,44 @@
+/* Small cages and point sets for tests and benchmarks. Every cage is closed,
+ * manifold and outward-oriented (positive signed volume). */
+#ifndef CB_FIXTURES_H
+#define CB_FIXTURES_H
+
+#include "cagebind.h"
+
+/* Tetrahedron (0,0,0), (1,0,0), (0,1,0), (0,0,1). */
+cb_result fx_tetra(cb_mesh *m);
+/* Axis-aligned cube [lo,hi]^3: 8 vertices, 12 triangles (quads split as
+ * a fan from their first corner). */
+cb_result fx_cube(cb_mesh *m, double lo, double hi);
+/* Boundary surface of a set of unit voxels: cells[x + nx*(y + ny*z)] != ' '
+ * and != '.' marks a filled cell [x,x+1]x[y,y+1]x[z,z+1]. Each boundary
+ * square becomes two triangles; vertices are shared grid corners. The voxel
+ * set must not touch itself only along an edge or a corner. */
+cb_result fx_voxels(cb_mesh *m, int nx, int ny, int nz, const char *cells);
+/* Non-convex cages: an L (3x3x1 cells, one arm cut away) and a U with two
+ * legs (3x3x1: legs at x=0 and x=2, bridge at y=2). */
+cb_result fx_lshape(cb_mesh *m);
+cb_result fx_ushape(cb_mesh *m);
+/* Icosphere of radius r centred at the origin (subdiv 0: 12 vertices). */
+cb_result fx_icosphere(cb_mesh *m, int subdiv, double r);
+/* Star-shaped cage: icosphere whose vertex radii are random in [0.7, 1.3]. */
+cb_result fx_star_cage(cb_mesh *m, int subdiv, unsigned seed);
+
+/* Deterministic PRNG (splitmix64). */
+typedef struct fx_rng { unsigned long long s; } fx_rng;
+void fx_rng_seed(fx_rng *r, unsigned long long seed);
+double fx_uniform(fx_rng *r); /* [0, 1) */
+
+/* n random points (3n doubles, malloc'ed) uniformly in the box [lo,hi]^3
+ * that satisfy keep(p, user) (NULL keeps all). Returns NULL on failure. */
+double *fx_points_in_box(size_t n, const double lo[3], const double hi[3],
+                         int (*keep)(const double p[3], void *user), void *user,
+                         unsigned long long seed);
+/* Keep-predicates: strictly inside a cage (winding number > 0.5 and at
+ * least `margin` from the surface) — user is a const fx_inside_args *. */
+typedef struct fx_inside_args { const cb_mesh *cage; double margin; } fx_inside_args;
+int fx_keep_inside(const double p[3], void *user);
+/* Distance from p to the triangle mesh surface. */
+double fx_surface_distance(const cb_mesh *m, const double p[3]);
+
+#endif
