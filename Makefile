@@ -7,7 +7,7 @@
 # config = release (default) | debug | sanitize;  WERROR=1 turns warnings into errors.
 
 config ?= release
-BUILD  := build/$(config)
+BUILD  ?= build/$(config)
 CC     ?= cc
 
 WARN    := -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes \

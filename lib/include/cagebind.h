@@ -169,6 +169,9 @@ typedef struct cb_cage_report {
 cb_result cb_cage_check(cb_mesh *cage, const cb_check_options *opt,
                         cb_cage_report *report, cb_error *err);
 
+/* The report as a JSON object text (malloc'ed, caller frees; NULL on OOM). */
+char *cb_cage_report_json(const cb_cage_report *report);
+
 /* Generalized winding number of a closed triangle mesh at p (1 inside). */
 double cb_winding_number(const cb_mesh *cage, const double p[3]);
 
@@ -314,6 +317,9 @@ typedef struct cb_quality {
     size_t on;               /* points on the cage surface */
 } cb_quality;
 
+/* The quality report as a JSON object text (malloc'ed; NULL on OOM). */
+char *cb_quality_json(const cb_quality *q);
+
 /* Rest-pose quality of weights for pts (3*npts) against cage. */
 cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
                              const double *pts, size_t npts, cb_quality *q,
@@ -369,6 +375,10 @@ cb_result cb_sidecar_read(const char *path, cb_method *method, size_t *npoints,
                           cb_error *err);
 /* The sidecar path for a weights path: "w.npy" -> "w.json" (else appends). */
 void cb_sidecar_path(const char *weights_path, char *out, size_t cap);
+
+/* ------------------------------------------------------------------------ */
+/* OpenCL engine                                                              */
+/* (section owned by the OpenCL runtime: lib/cl_*.c, kernels/*.cl)            */
 
 #ifdef __cplusplus
 }
