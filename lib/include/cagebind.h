@@ -378,7 +378,76 @@ void cb_sidecar_path(const char *weights_path, char *out, size_t cap);
 
 /* ------------------------------------------------------------------------ */
 /* OpenCL engine                                                              */
-/* (section owned by the OpenCL runtime: lib/cl_*.c, kernels/*.cl)            */
+/* (section owned by the OpenCL runtime: lib/cl_*.c and the kernels dir)    */
+
+typedef enum cb_precision { CB_PREC_FP32 = 0, CB_PREC_FP64 = 1 } cb_precision;
+
+typedef struct cb_cl_device_info {
+    unsigned index;              /* position in cb_cl_list_devices order */
+    char platform[128];
+    char name[128];
+    char vendor[128];
+    char driver_version[64];
+    char cl_version[64];
+    int is_gpu;
+    unsigned compute_units;
+    unsigned long long global_mem, max_alloc;  /* bytes */
+    int fp64;                    /* cl_khr_fp64 (or an OpenCL >= 1.2 double config) */
+} cb_cl_device_info;
+
+/* All OpenCL devices of all platforms; *out is malloc'ed (free with free()).
+ * No platform is not an error: *n = 0. */
+cb_result cb_cl_list_devices(cb_cl_device_info **out, size_t *n, cb_error *err);
+
+typedef struct cb_cl_options {
+    const char *device;     /* NULL: first GPU, else first device; "N": index
+                               in cb_cl_list_devices order; else a substring
+                               of the device name (case-insensitive) */
+    const char *cache_dir;  /* NULL: $CAGEBIND_CACHE_DIR or ~/.cache/cagebind */
+    const char *kernel_dir; /* NULL: $CAGEBIND_KERNEL_DIR or the embedded sources */
+} cb_cl_options;
+
+/* A device with its context, queue and compiled programs. Use from one
+ * thread at a time (one engine per worker thread). */
+typedef struct cb_cl_engine cb_cl_engine;
+
+/* Programs are built lazily per precision (or by cb_cl_engine_warm). */
+cb_result cb_cl_engine_create(const cb_cl_options *opt, cb_cl_engine **out,
+                              cb_error *err);
+void cb_cl_engine_free(cb_cl_engine *e);
+const cb_cl_device_info *cb_cl_engine_device(const cb_cl_engine *e);
+/* Builds the programs of precision p and runs a tiny bind of each method,
+ * so that the first real request pays no compile time. */
+cb_result cb_cl_engine_warm(cb_cl_engine *e, cb_precision p, cb_error *err);
+
+/* Same contract as cb_bind_cpu (MVC and Green). Regular points are computed
+ * on the device; points the kernel flags as near a cage vertex, edge or face
+ * (thresholds depend on prec) and Green's exterior points are computed on
+ * the host with the fp64 reference. fp64 on a device without it is
+ * CB_ERR_UNSUPPORTED. Progress is reported between chunks of points; a
+ * cancel returns CB_ERR_CANCELED with *out zeroed. */
+cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts,
+                     size_t npts, const cb_bind_options *opt, cb_precision prec,
+                     cb_weights *out, cb_error *err);
+
+/* Same contract as cb_deform, computed on the device in precision prec. */
+cb_result cb_deform_cl(cb_cl_engine *e, const cb_weights *w,
+                       const cb_mesh *rest_cage, const double *deformed,
+                       size_t nframes, const double *rest_pts,
+                       const cb_deform_options *opt, cb_precision prec,
+                       double *out, cb_error *err);
+
+/* ------------------------------------------------------------------------ */
+/* Harmonic coordinates                                                       */
+/* (section owned by lib/harmonic*.c)                                         */
+
+/* ------------------------------------------------------------------------ */
+/* Interior-distance mean value coordinates                                   */
+/* (section owned by lib/imvc*.c)                                             */
+
+/* ------------------------------------------------------------------------ */
+/* Sparse weights                                                             */
+/* (section owned by lib/sparse.c)                                            */
 
 #ifdef __cplusplus
 }

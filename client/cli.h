@@ -1,0 +1,47 @@
+/* Command-line client internals: option parsing and the subcommands. */
+#ifndef CB_CLI_H
+#define CB_CLI_H
+
+#include "cagebind.h"
+
+#include <stdio.h>
+
+#define CLI_MAX_POS 8
+
+typedef struct cli_opt {
+    const char *name;   /* "--method" */
+    const char *alias;  /* "-o" or NULL */
+    int takes_value;
+    const char **value; /* set when takes_value */
+    int *flag;          /* set to 1 otherwise */
+} cli_opt;
+
+typedef struct cli_args {
+    const char *pos[CLI_MAX_POS];
+    int npos;
+} cli_args;
+
+/* Parses options anywhere among positionals; returns 0 or an exit code. */
+int cli_parse(int argc, char **argv, const cli_opt *opts, cli_args *a);
+void cli_usage(FILE *f);
+int cli_usage_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+/* Prints "cagebind: file:line: message" and returns the exit code. */
+int cli_report_error(const cb_error *err, cb_result r);
+int cli_exit_code(cb_result r);
+
+/* Progress on stderr when it is a terminal (user: const char *label). */
+int cli_progress(void *user, const char *stage, size_t done, size_t total);
+void cli_progress_end(void);
+
+/* Prints a JSON text (malloc'ed) and frees it; returns 1 on NULL. */
+int cli_print_json(char *text);
+
+int cmd_check(int argc, char **argv);
+int cmd_bind(int argc, char **argv);
+int cmd_deform(int argc, char **argv);
+int cmd_measure(int argc, char **argv);
+int cmd_devices(int argc, char **argv);
+/* Remote mode: the same commands against a cagebindd server. */
+int cli_remote(const char *server, const char *cmd, int argc, char **argv);
+
+#endif
