@@ -87,8 +87,13 @@ endif
 # Server sources other than main.c, for API tests that link them.
 SERVER_LIB_OBJ := $(filter-out $(BUILD)/server/main.o,$(SERVER_OBJ))
 
-$(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA)
+# API tests (tests/test_api*.c) also link the daemon's objects.
+API_TEST_BIN := $(filter $(BUILD)/tests/test_api%,$(TEST_BIN))
+$(API_TEST_BIN): $(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA)
 	$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA) -lcmocka -lcurl $(LIBS_SERVER) -o $@
+
+$(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(LIBA)
+	$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) -lcmocka $(LIBS_ENGINE) -o $@
 
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(SUPPORT_OBJ) $(LIBA)
 	$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) $(LIBS_ENGINE) -o $@

@@ -1,0 +1,20 @@
+/* Exact geometric predicates (engine-internal).
+ *
+ * Floating-point filter with an exact fallback in expansion arithmetic
+ * (Shewchuk, "Adaptive Precision Floating-Point Arithmetic and Fast Robust
+ * Geometric Predicates", 1997): the sign returned is the sign of the exact
+ * determinant of the double inputs, barring overflow/underflow (inputs
+ * beyond ~1e150 or below ~1e-150 in magnitude are not supported). */
+#ifndef CB_PREDICATES_H
+#define CB_PREDICATES_H
+
+/* Sign (-1, 0, +1) of det[a-d; b-d; c-d]: positive when d lies below the
+ * plane of a, b, c, seen from the side where a, b, c are counter-clockwise. */
+int cb_orient3d(const double a[3], const double b[3], const double c[3],
+                const double d[3]);
+
+/* Sign of det[a-c; b-c] for 2D points: positive when a, b, c turn
+ * counter-clockwise. */
+int cb_orient2d(const double a[2], const double b[2], const double c[2]);
+
+#endif
