@@ -175,6 +175,14 @@ char *cb_cage_report_json(const cb_cage_report *report);
 /* Generalized winding number of a closed triangle mesh at p (1 inside). */
 double cb_winding_number(const cb_mesh *cage, const double p[3]);
 
+/* Closest point of the triangles to p (brute force, O(F)). Returns the
+ * distance (INFINITY for no triangles); *tri (may be NULL) gets the triangle
+ * index and bary (may be NULL) the barycentric coordinates of the closest
+ * point in that triangle (each in [0,1], summing to 1). */
+double cb_surface_closest(const double *verts, const uint32_t *tris,
+                          size_t nt, const double p[3], size_t *tri,
+                          double bary[3]);
+
 enum { CB_OUTSIDE = 0, CB_INSIDE = 1, CB_ON = 2 };
 /* Classifies n points (3n doubles): ON within tol_rel*diag of the surface,
  * else by winding number. cls may be NULL; counts[3] gets the totals by class. */
@@ -331,8 +339,9 @@ cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
 typedef enum cb_dtype { CB_DTYPE_F64 = 0, CB_DTYPE_F32 = 1 } cb_dtype;
 
 /* Builds a .npy header (version 1.0, or 2.0 when it does not fit) for a
- * little-endian C-order array; writes it into buf (cap >= 128 is enough for
- * shapes of up to 3 dimensions). *len gets the header size (a multiple of 64). */
+ * little-endian C-order array; writes it into buf (cap >= 192 is enough for
+ * any shape of up to 3 dimensions, 128 for dimensions below 10^9; CB_ERR_LIMIT
+ * when cap is too small). *len gets the header size (a multiple of 64). */
 cb_result cb_npy_header(cb_dtype dt, const size_t *shape, int ndim, char *buf,
                         size_t cap, size_t *len);
 /* Writes data (product of shape doubles, converted to dt) as .npy. */
@@ -441,13 +450,166 @@ cb_result cb_deform_cl(cb_cl_engine *e, const cb_weights *w,
 /* Harmonic coordinates                                                       */
 /* (section owned by lib/harmonic*.c)                                         */
 
+/* Harmonic coordinates (Joshi et al. 2007; thesis §2.3.2, §3.2): one
+ * Laplace problem per cage vertex on a regular grid around the cage, all
+ * cage vertices solved together (grid values fp32, cell-major with the
+ * functions contiguous), model points sampled trilinearly. */
+typedef enum cb_harmonic_solver {
+    CB_SOLVER_MULTIGRID = 0, /* V-cycles, red-black Gauss-Seidel smoothing */
+    CB_SOLVER_CG,            /* conjugate gradients (Jacobi-preconditioned:
+                                the 7-point diagonal is constant) */
+    CB_SOLVER_JACOBI         /* plain Jacobi averaging, as in the thesis */
+} cb_harmonic_solver;
+
+typedef struct cb_harmonic_options {
+    int resolution;          /* cells along the longest side, default 64, 16..256 */
+    double tolerance;        /* relative residual |r|/|r0|, default 1e-6 */
+    cb_harmonic_solver solver;
+    int max_iterations;      /* V-cycles / CG iterations / sweeps; default
+                                100 / 5000 / 100000 */
+    size_t max_memory;       /* bytes, default 2 GiB; CB_ERR_LIMIT above */
+    int exact_correction;    /* nonzero: smallest weighted change restoring
+                                sum w = 1 and sum w v = p (GUIDE §5) */
+    void *cl_engine;         /* cb_cl_engine* (solve on the device) or NULL */
+    cb_progress_fn progress; /* stage "harmonic", done/total iterations */
+    void *progress_user;
+} cb_harmonic_options;
+
+typedef struct cb_harmonic_report {
+    int nx, ny, nz;          /* grid cells per axis (margin included) */
+    double cell;             /* cell edge length */
+    size_t cells_interior, cells_boundary, cells_exterior;
+    size_t memory_bytes;     /* estimate of the solver's memory */
+    int levels;              /* multigrid levels (1 for CG / Jacobi) */
+    int iterations;          /* V-cycles / CG iterations / sweeps */
+    double fine_sweeps;      /* work in fine-grid sweep equivalents */
+    double residual;         /* final relative residual */
+    double max_change;       /* thesis criterion: largest change of a grid
+                                value in the last fine sweep */
+    int thesis_stop_iteration;   /* Jacobi: first sweep whose largest change
+                                    fell below 1e-6 (thesis stop), else -1 */
+    double thesis_stop_residual; /* relative residual at that sweep */
+    size_t outside_points;   /* points outside the cage or on it, or in
+                                exterior cells: given the cage's hat values
+                                at their nearest cage point */
+    double drift_max;        /* max |sum w - 1| before renormalization */
+    double recon_err_max_rel;/* max |sum w v - p| / point diagonal, before
+                                any exact correction */
+    double t_classify, t_boundary, t_solve, t_sample; /* seconds */
+    int on_device;           /* the solve ran on the OpenCL engine */
+} cb_harmonic_report;
+
+/* Harmonic coordinates of npts points (3*npts doubles) in a closed,
+ * outward-oriented cage. out->w: npts x C, rows summing to one.
+ * CB_ERR_INVALID: options out of range or no interior grid cell;
+ * CB_ERR_CAGE: cage not closed; CB_ERR_LIMIT: the grid would need more than
+ * max_memory (the report then holds the dims and the estimate).
+ * rep may be NULL. On error *out is left zeroed. */
+cb_result cb_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
+                           const cb_harmonic_options *opt, cb_weights *out,
+                           cb_harmonic_report *rep, cb_error *err);
+
 /* ------------------------------------------------------------------------ */
 /* Interior-distance mean value coordinates                                   */
 /* (section owned by lib/imvc*.c)                                             */
+/* Thesis chapter 4, after Rustamov, Lipman, Funkhouser, "Interior distance
+ * using barycentric coordinates" (SGP 2009): MVC whose 1/|v_i - p| factor
+ * uses an interior distance propagated from cage-surface distances by MDS. */
+
+typedef enum cb_imvc_distance {
+    CB_IMVC_EDGES = 0,  /* shortest paths along cage edges (the thesis) */
+    CB_IMVC_SURFACE     /* shortest paths through Steiner points on the faces:
+                           approaches the surface geodesic as subdiv grows */
+} cb_imvc_distance;
+
+typedef enum cb_imvc_correction {
+    CB_IMVC_EXACT = 0,  /* least change (weighted by |w|) restoring partition
+                           of unity and linear precision: a 4x4 solve */
+    CB_IMVC_THESIS,     /* w <- w - omega(eps), eq. (4-12): weights then sum
+                           to ZERO, so translating the cage does not
+                           translate the model; kept for comparison only */
+    CB_IMVC_NONE        /* normalized modified weights, no correction */
+} cb_imvc_correction;
+
+typedef struct cb_imvc_options {
+    cb_imvc_distance distance;
+    cb_imvc_correction correction;
+    int surface_subdiv;       /* SURFACE: segments per cage edge, default 4 */
+    double tol_rel;           /* as cb_bind_options.tol_rel, default 1e-10 */
+    int no_euclidean_bound;   /* nonzero: use the interior distance as is (the
+                                 thesis); default raises it to |v_i - p| where
+                                 it comes out shorter, as no path is */
+    cb_progress_fn progress;  /* stage "imvc", called between chunks */
+    void *progress_user;
+} cb_imvc_options;
+
+typedef struct cb_imvc_report {
+    size_t negative_eigenvalues;  /* of the MDS Gram matrix -1/2 J D J */
+    double negative_eig_mass;     /* sum |negative eig| / sum |eig| */
+    size_t clamped;               /* entries with interior d^2 <= floor */
+    size_t raised;                /* entries raised to the Euclidean bound */
+    size_t surface_points;        /* on the cage: plain MVC interpolation */
+    /* Rest-pose reconstruction |sum w v - p| (and relative to the points'
+     * bounding-box diagonal) before and after the correction. */
+    double err_before_mean, err_before_max;
+    double err_before_mean_rel, err_before_max_rel;
+    double err_after_mean, err_after_max;
+    double pou_after_max;         /* max |sum w - 1| after the correction */
+    double t_distances, t_mvc, t_product, t_correction;  /* seconds */
+} cb_imvc_report;
+
+/* Cage vertex-to-vertex distances along the surface (not squared): D gets
+ * C*C doubles, symmetric, zero diagonal. subdiv is used by SURFACE only
+ * (<= 0: 4). A cage whose vertices are not all connected by its edges
+ * (several components, unused vertices) is CB_ERR_CAGE. */
+cb_result cb_cage_distances(const cb_mesh *cage, cb_imvc_distance kind,
+                            int subdiv, double *D, cb_error *err);
+
+/* Interior-distance MVC weights (out->method = CB_METHOD_IMVC, C columns),
+ * fp64 on the CPU (MVC from cb_mvc_point). Points on the cage keep the MVC
+ * surface interpolation; exterior points are treated as interior ones. rep
+ * may be NULL. On error or cancel *out is left zeroed. */
+cb_result cb_bind_imvc(const cb_mesh *cage, const double *pts, size_t npts,
+                       const cb_imvc_options *opt, cb_weights *out,
+                       cb_imvc_report *rep, cb_error *err);
 
 /* ------------------------------------------------------------------------ */
 /* Sparse weights                                                             */
 /* (section owned by lib/sparse.c)                                            */
+
+/* Compressed sparse rows, SciPy's layout: row r holds data/indices
+ * [indptr[r], indptr[r+1]). */
+typedef struct cb_sparse_weights {
+    cb_method method;
+    size_t nrows, ncols, nnz;
+    int64_t *indptr;    /* nrows + 1 */
+    int32_t *indices;   /* nnz, increasing within a row */
+    double *data;       /* nnz */
+} cb_sparse_weights;
+
+typedef struct cb_sparse_report {
+    double kept_share;         /* nnz / (nrows * ncols) */
+    double dropped_mass_max;   /* max per row of sum |dropped w| */
+    double recon_err_max;      /* max |sum w v - p| after dropping (needs pts) */
+    double recon_err_max_rel;  /* ... divided by the points' diagonal */
+} cb_sparse_report;
+
+/* Drops entries with |w| < threshold and renormalizes each row to the sum it
+ * had (one for affine weights). Only affine weights (npsi == 0) are accepted.
+ * cage and pts may be NULL; when both are given the report holds the
+ * reconstruction error of the sparse weights. rep may be NULL. A row whose
+ * kept entries sum to zero keeps its largest entry. */
+cb_result cb_weights_sparsify(const cb_weights *w, double threshold,
+                              const cb_mesh *cage, const double *pts,
+                              cb_sparse_weights *out, cb_sparse_report *rep,
+                              cb_error *err);
+void cb_sparse_weights_free(cb_sparse_weights *s);
+
+/* Writes s as a SciPy CSR .npz (scipy.sparse.load_npz): an uncompressed zip
+ * of data.npy (<f8 or <f4 by dt), indices.npy (<i4), indptr.npy (<i8),
+ * format.npy (b'csr') and shape.npy (<i8, 2). */
+cb_result cb_npz_write_csr(const char *path, const cb_sparse_weights *s,
+                           cb_dtype dt, cb_error *err);
 
 #ifdef __cplusplus
 }
