@@ -1,0 +1,157 @@
+/* Generalized winding number, closest surface point, point classification. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fixtures.h"
+
+enum { NFIX = 5 };
+static const char *const fix_names[NFIX] = {"tetra", "cube", "lshape", "ushape", "star"};
+
+static void load_fixture(int i, cb_mesh *m)
+{
+    cb_result r = CB_ERR_INTERNAL;
+    switch (i) {
+    case 0: r = fx_tetra(m); break;
+    case 1: r = fx_cube(m, -1.0, 1.0); break;
+    case 2: r = fx_lshape(m); break;
+    case 3: r = fx_ushape(m); break;
+    case 4: r = fx_star_cage(m, 1, 7); break;
+    }
+    assert_int_equal(r, CB_OK);
+}
+
+
+static int keep_outside(const double p[3], void *user)
+{
+    const cb_mesh *m = user;
+    return fx_surface_distance(m, p) >= 1e-3 && !fx_keep_inside(p, &(fx_inside_args){m, 0.0});
+}
+
+static void winding_is_one_inside_and_zero_outside_on_every_fixture(void **state)
+{
+    for (int f = 0; f < NFIX; f++) {
+        cb_mesh m;
+        load_fixture(f, &m);
+        double lo[3], hi[3], blo[3], bhi[3];
+        cb_mesh_bbox(&m, lo, hi);
+        for (int k = 0; k < 3; k++) blo[k] = lo[k] - 1, bhi[k] = hi[k] + 1;
+        fx_inside_args ia = {&m, 1e-6};
+        double *in = fx_points_in_box(100, lo, hi, fx_keep_inside, &ia, 10 + (unsigned)f);
+        double *out = fx_points_in_box(100, blo, bhi, keep_outside, &m, 20 + (unsigned)f);
+        assert_non_null(in);
+        assert_non_null(out);
+        double worst = 0;
+        for (size_t i = 0; i < 100; i++) {
+            worst = fmax(worst, fabs(cb_winding_number(&m, in + 3 * i) - 1.0));
+            worst = fmax(worst, fabs(cb_winding_number(&m, out + 3 * i)));
+        }
+        print_message("winding %-6s: worst |w - 1 or 0| %.2e\n", fix_names[f], worst);
+        assert_true(worst <= 1e-10);
+        free(in), free(out);
+        cb_mesh_free(&m);
+    }
+}
+
+static void winding_in_the_plane_of_faces_outside_them_is_zero(void **state)
+{
+    cb_mesh m;
+    assert_int_equal(fx_lshape(&m), CB_OK);
+    /* The L's empty quadrant: in the planes z = 0 and z = 1 of its faces. */
+    const double q[4][3] = {{2.5, 2.5, 0.0}, {2.5, 2.5, 1.0}, {2.5, 2.5, 1e-13}, {-1.0, 0.5, 0.0}};
+    for (int i = 0; i < 4; i++) assert_true(fabs(cb_winding_number(&m, q[i])) < 1e-12);
+    cb_mesh_free(&m);
+}
+
+static void surface_closest_finds_the_face_edge_or_vertex(void **state)
+{
+    cb_mesh m;
+    assert_int_equal(fx_cube(&m, 0.0, 1.0), CB_OK);
+    size_t t;
+    double b[3];
+    const double above[3] = {0.3, 0.4, 1.5};
+    double d = cb_surface_closest(m.verts, m.tris, m.ntris, above, &t, b);
+    assert_true(fabs(d - 0.5) < 1e-15);
+    double c[3] = {0, 0, 0};
+    for (int k = 0; k < 3; k++)
+        for (int j = 0; j < 3; j++) c[j] += b[k] * m.verts[3 * (size_t)m.tris[3 * t + k] + j];
+    assert_true(fabs(c[0] - 0.3) < 1e-15 && fabs(c[1] - 0.4) < 1e-15 && c[2] == 1.0);
+    const double corner[3] = {2.0, 3.0, -2.0};
+    d = cb_surface_closest(m.verts, m.tris, m.ntris, corner, NULL, NULL);
+    assert_true(fabs(d - sqrt(1.0 + 4.0 + 4.0)) < 1e-14);
+    const double edge[3] = {0.5, -1.0, -1.0};
+    d = cb_surface_closest(m.verts, m.tris, m.ntris, edge, NULL, b);
+    assert_true(fabs(d - sqrt(2.0)) < 1e-15);
+    assert_true(fabs(b[0] + b[1] + b[2] - 1) < 1e-15);
+    const double inside[3] = {0.5, 0.5, 0.9};
+    assert_true(fabs(cb_surface_closest(m.verts, m.tris, m.ntris, inside, NULL, NULL) - 0.1) < 1e-15);
+    assert_true(isinf(cb_surface_closest(m.verts, m.tris, 0, inside, NULL, NULL)));
+    cb_mesh_free(&m);
+}
+
+static void classify_counts_inside_outside_and_on(void **state)
+{
+    cb_mesh m;
+    assert_int_equal(fx_ushape(&m), CB_OK);
+    /* 3 inside (both legs, bridge), 4 outside (between the legs, far, and
+     * 1e-6 off a face), 5 on (vertex, edge, face, 1e-12 off a face, and a
+     * reflex edge between the legs). */
+    const double p[12][3] = {
+        {0.5, 0.5, 0.5}, {2.5, 0.5, 0.5}, {1.5, 2.5, 0.5},
+        {1.5, 0.5, 0.5}, {9.0, 9.0, 9.0}, {1.0 + 1e-6, 1.0, 0.5}, {-1e-6, 1.5, 0.5},
+        {0.0, 0.0, 0.0}, {0.5, 0.0, 0.0}, {0.5, 0.5, 1.0}, {0.5, 0.5, 1.0 + 1e-12}, {1.0, 2.0, 0.5},
+    };
+    uint8_t cls[12];
+    size_t counts[3] = {99, 99, 99};
+    cb_error err = {0};
+    assert_int_equal(cb_classify_points(&m, &p[0][0], 12, 1e-10, cls, counts, &err), CB_OK);
+    const uint8_t expect[12] = {CB_INSIDE, CB_INSIDE, CB_INSIDE, CB_OUTSIDE, CB_OUTSIDE, CB_OUTSIDE,
+                                CB_OUTSIDE, CB_ON, CB_ON, CB_ON, CB_ON, CB_ON};
+    for (int i = 0; i < 12; i++) assert_int_equal(cls[i], expect[i]);
+    assert_int_equal(counts[CB_INSIDE], 3);
+    assert_int_equal(counts[CB_OUTSIDE], 4);
+    assert_int_equal(counts[CB_ON], 5);
+    /* A wider tolerance takes the 1e-6 points onto the surface; cls may be NULL. */
+    assert_int_equal(cb_classify_points(&m, &p[0][0], 12, 1e-5, NULL, counts, &err), CB_OK);
+    assert_int_equal(counts[CB_OUTSIDE], 2);
+    assert_int_equal(counts[CB_ON], 7);
+    cb_mesh_free(&m);
+}
+
+static void classify_rejects_bad_input(void **state)
+{
+    cb_mesh m;
+    assert_int_equal(fx_tetra(&m), CB_OK);
+    double p[6] = {0.1, 0.1, 0.1, 0.2, NAN, 0.2};
+    size_t counts[3];
+    cb_error err = {0};
+    assert_int_equal(cb_classify_points(&m, p, 2, 1e-10, NULL, counts, &err), CB_ERR_NONFINITE);
+    assert_non_null(strstr(err.message, "point 1"));
+    p[4] = 0.2;
+    assert_int_equal(cb_classify_points(NULL, p, 2, 1e-10, NULL, counts, &err), CB_ERR_INVALID);
+    assert_int_equal(cb_classify_points(&m, NULL, 2, 1e-10, NULL, counts, &err), CB_ERR_INVALID);
+    assert_int_equal(cb_classify_points(&m, p, 2, -1.0, NULL, counts, &err), CB_ERR_INVALID);
+    cb_mesh empty = {0};
+    assert_int_equal(cb_classify_points(&empty, p, 2, 1e-10, NULL, counts, &err), CB_ERR_INVALID);
+    m.tris[0] = 4;
+    assert_int_equal(cb_classify_points(&m, p, 2, 1e-10, NULL, counts, &err), CB_ERR_RANGE);
+    cb_mesh_free(&m);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(winding_is_one_inside_and_zero_outside_on_every_fixture),
+        cmocka_unit_test(winding_in_the_plane_of_faces_outside_them_is_zero),
+        cmocka_unit_test(surface_closest_finds_the_face_edge_or_vertex),
+        cmocka_unit_test(classify_counts_inside_outside_and_on),
+        cmocka_unit_test(classify_rejects_bad_input),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
