@@ -13,6 +13,10 @@ export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0${ASAN_OPTIONS:+:$ASAN_OPTIO
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export POCL_CACHE_DIR="${POCL_CACHE_DIR:-$BUILD/pocl-cache}"
 mkdir -p "$POCL_CACHE_DIR"
+# Real meshes fetched by scripts/fetch-meshes.sh (CI fetches them).
+if [ -z "${CB_MESH_DIR:-}" ] && [ -d "$CB_SOURCE_DIR/build/data/meshes" ]; then
+    export CB_MESH_DIR="$CB_SOURCE_DIR/build/data/meshes"
+fi
 
 passed=0 failed=0 failed_names=()
 log=$(mktemp)

@@ -1,4 +1,4 @@
-/* Build tool: turns kernels/*.cl into a C table of NUL-terminated strings.
+/* Build tool: turns the kernels directory's .cl files into a C table of strings.
  * usage: embed OUT.c [FILE.cl ...] */
 #include <stdio.h>
 #include <string.h>
