@@ -154,4 +154,4 @@ check "measure with one mesh is a usage error" test "$rc" -eq 2
 # --- usage
 "$CB" frobnicate 2>/dev/null; rc=$?
 check "an unknown command is exit 2" test "$rc" -eq 2
-check "--help exits 0" "$CB" --help
+check "--help exits 0" "$CB" --help >/dev/null
