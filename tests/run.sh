@@ -18,7 +18,7 @@ if [ -z "${CB_MESH_DIR:-}" ] && [ -d "$CB_SOURCE_DIR/build/data/meshes" ]; then
     export CB_MESH_DIR="$CB_SOURCE_DIR/build/data/meshes"
 fi
 
-passed=0 failed=0 failed_names=()
+passed=0 failed=0 skipped=0 failed_names=()
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 
@@ -35,6 +35,11 @@ run_one() { # name, command...
     tf=$(grep -cE '^not ok( |$)' "$log")
     p=$((p + tp)); f=$((f + tf))
     if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi
+    if [ "$p" -eq 0 ] && [ "$f" -eq 0 ] && [ "$rc" -eq 0 ] && grep -q '^# skip' "$log"; then
+        skipped=$((skipped + 1))
+        echo "skip $name: $(grep -m1 '^# skip' "$log" | sed 's/^# skip *//')"
+        return
+    fi
     if [ "$p" -eq 0 ] && [ "$f" -eq 0 ]; then f=1; echo "$name: ran no test" >>"$log"; fi
     passed=$((passed + p)); failed=$((failed + f))
     if [ "$f" -gt 0 ]; then
@@ -58,5 +63,9 @@ done
 
 echo
 [ "${#failed_names[@]}" -gt 0 ] && echo "failing: ${failed_names[*]}"
-echo "tests: $passed passed, $failed failed"
+if [ "$skipped" -gt 0 ]; then
+    echo "tests: $passed passed, $failed failed, $skipped skipped"
+else
+    echo "tests: $passed passed, $failed failed"
+fi
 [ "$failed" -eq 0 ]
