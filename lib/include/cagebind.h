@@ -471,6 +471,14 @@ typedef struct cb_harmonic_options {
     int exact_correction;    /* nonzero: smallest weighted change restoring
                                 sum w = 1 and sum w v = p (GUIDE §5) */
     void *cl_engine;         /* cb_cl_engine* (solve on the device) or NULL */
+    int linear_boundary;     /* nonzero: boundary cells hold the hat values at
+                                the closest cage point plus the smallest change
+                                (over that triangle's vertex neighbourhood)
+                                that reproduces the cell centre exactly; gives
+                                linear precision up to the solver tolerance,
+                                but boundary values (and so weights) can go
+                                slightly negative. Zero: the thesis's hat
+                                values, weights >= 0 (maximum principle). */
     cb_progress_fn progress; /* stage "harmonic", done/total iterations */
     void *progress_user;
 } cb_harmonic_options;

@@ -1,0 +1,175 @@
+/* Binding throughput: OpenCL MVC and Green, fp32 and fp64, on a 100k-point
+ * model with UV-sphere star cages of 100, 500 and 2000 triangles, against
+ * the single-threaded fp64 reference (cb_bind_cpu) timed in the same run on
+ * a subset of the points and compared as throughput (points x faces / s).
+ * Also prints the device's FMA peak and the fraction the kernels reach. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cl_internal.h"
+#include "fixtures.h"
+
+#define NPTS 100000
+#define NREF 4000
+/* Approximate flops per point-face pair, counted from the kernel sources
+ * with asin/atan2/log counted as 20 each. */
+#define FLOPS_MVC 230.0
+#define FLOPS_GREEN 260.0
+
+/* UV sphere with nlon x (nlat - 1) + 2 vertices and 2 nlon (nlat - 1)
+ * triangles, vertex radii random in [0.8, 1.2] (a star-shaped cage). */
+static int uv_star(cb_mesh *m, int nlon, int nlat, unsigned seed)
+{
+    size_t nv = (size_t)nlon * (size_t)(nlat - 1) + 2, nt = 2 * (size_t)nlon * (size_t)(nlat - 1);
+    if (cb_mesh_alloc(m, nv, nt) != CB_OK) return -1;
+    fx_rng g;
+    fx_rng_seed(&g, seed);
+    double *v = m->verts;
+    v[0] = 0, v[1] = 0, v[2] = 1;
+    for (int i = 1; i < nlat; i++)
+        for (int j = 0; j < nlon; j++) {
+            double th = M_PI * i / nlat, ph = 2 * M_PI * j / nlon;
+            double *p = v + 3 * (1 + (size_t)(i - 1) * nlon + j);
+            p[0] = sin(th) * cos(ph), p[1] = sin(th) * sin(ph), p[2] = cos(th);
+        }
+    double *s = v + 3 * (nv - 1);
+    s[0] = 0, s[1] = 0, s[2] = -1;
+    for (size_t i = 0; i < nv; i++) {
+        double r = 0.8 + 0.4 * fx_uniform(&g);
+        for (int k = 0; k < 3; k++) v[3 * i + k] *= r;
+    }
+    uint32_t *t = m->tris;
+    size_t n = 0;
+#define RING(i, j) (uint32_t)(1 + (size_t)(i) * nlon + (size_t)((j) % nlon))
+    for (int j = 0; j < nlon; j++) {
+        t[3 * n] = 0, t[3 * n + 1] = RING(0, j), t[3 * n + 2] = RING(0, j + 1), n++;
+    }
+    for (int i = 0; i + 1 < nlat - 1; i++)
+        for (int j = 0; j < nlon; j++) {
+            uint32_t a = RING(i, j), b = RING(i + 1, j), c = RING(i + 1, j + 1), d = RING(i, j + 1);
+            t[3 * n] = a, t[3 * n + 1] = b, t[3 * n + 2] = c, n++;
+            t[3 * n] = a, t[3 * n + 1] = c, t[3 * n + 2] = d, n++;
+        }
+    for (int j = 0; j < nlon; j++) {
+        t[3 * n] = (uint32_t)(nv - 1), t[3 * n + 1] = RING(nlat - 2, j + 1);
+        t[3 * n + 2] = RING(nlat - 2, j), n++;
+    }
+#undef RING
+    return n == nt ? 0 : -1;
+}
+
+/* 99% of the points in a ball of radius 0.55 (inside every cage), 1% in a
+ * shell of radius 1.3 to 1.6 (outside). */
+static double *model_points(size_t n, unsigned seed)
+{
+    double *p = malloc(3 * n * sizeof *p);
+    if (!p) return NULL;
+    fx_rng g;
+    fx_rng_seed(&g, seed);
+    for (size_t i = 0; i < n; i++) {
+        double d[3], l;
+        do {
+            for (int k = 0; k < 3; k++) d[k] = 2 * fx_uniform(&g) - 1;
+            l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        } while (l > 1 || l < 1e-3);
+        double r = i % 100 == 99 ? (1.3 + 0.3 * fx_uniform(&g)) / l : 0.55;
+        for (int k = 0; k < 3; k++) p[3 * i + k] = d[k] * r;
+    }
+    return p;
+}
+
+static double peak(cb_cl_engine *e, cb_precision prec)
+{
+    cb_cl_program *cp;
+    cb_result rc = CB_OK;
+    cb_error *err = NULL;
+    cl_int st;
+    cl_mem out = NULL;
+    double gflops = 0;
+    if (cb_cl_program_get(e, prec, &cp, NULL) != CB_OK) return 0;
+    size_t rs = prec == CB_PREC_FP64 ? 8 : 4, gsz = 4096;
+    out = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY, gsz * cp->vw * rs, NULL, &st);
+    CB_CL_ST(st, "clCreateBuffer");
+    cl_kernel k = cp->k[CB_K_FMA];
+    CB_CL(clSetKernelArg(k, 0, sizeof out, &out));
+    for (int rep = 0; rep < 2; rep++) {
+        cl_uint it = rep ? 4000 : 10;
+        CB_CL(clSetKernelArg(k, 1, sizeof it, &it));
+        double t0 = cb_cl_now();
+        CB_CL(clEnqueueNDRangeKernel(e->queue, k, 1, NULL, &gsz, NULL, 0, NULL, NULL));
+        CB_CL(clFinish(e->queue));
+        double dt = cb_cl_now() - t0;
+        gflops = 2.0 * 8 * it * (double)gsz * cp->vw / dt * 1e-9;
+    }
+cleanup:
+    if (out) clReleaseMemObject(out);
+    (void)rc;
+    return gflops;
+}
+
+int main(void)
+{
+    cb_cl_engine *e = NULL;
+    cb_error err = {0};
+    if (cb_cl_engine_create(NULL, &e, &err) != CB_OK) {
+        fprintf(stderr, "bench_bind: %s\n", err.message);
+        return 1;
+    }
+    const cb_cl_device_info *di = cb_cl_engine_device(e);
+    printf("device: %s (%s, %u compute units)\n", di->name, di->platform, di->compute_units);
+    int has64 = di->fp64;
+    double pk[2] = {peak(e, CB_PREC_FP32), has64 ? peak(e, CB_PREC_FP64) : 0};
+    printf("measured FMA peak: fp32 %.1f GFLOP/s, fp64 %.1f GFLOP/s\n", pk[0], pk[1]);
+    for (int p = 0; p < 1 + has64; p++)
+        if (cb_cl_engine_warm(e, (cb_precision)p, &err) != CB_OK) {
+            fprintf(stderr, "bench_bind: warm: %s\n", err.message);
+            return 1;
+        }
+    double *pts = model_points(NPTS, 1);
+    if (!pts) return 1;
+    printf("model: %d points (1%% outside the cage); reference: cb_bind_cpu, 1 thread, fp64,\n"
+           "timed on the first %d points and compared as throughput (pairs = points x faces)\n\n",
+           NPTS, NREF);
+    printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %7s %6s\n", "method", "tris", "verts",
+           "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "to host", "% peak");
+    const int shapes[3][2] = {{10, 6}, {25, 11}, {50, 21}};
+    for (int c = 0; c < 3; c++) {
+        cb_mesh cage;
+        if (uv_star(&cage, shapes[c][0], shapes[c][1], 7 + (unsigned)c)) return 1;
+        for (int mth = 0; mth < 2; mth++) {
+            cb_bind_options o = {0};
+            o.method = mth ? CB_METHOD_GREEN : CB_METHOD_MVC;
+            cb_weights w = {0};
+            double t0 = cb_cl_now();
+            if (cb_bind_cpu(&cage, pts, NREF, &o, &w, &err) != CB_OK) return 1;
+            double tref = cb_cl_now() - t0;
+            cb_weights_free(&w);
+            double ref_rate = (double)NREF * (double)cage.ntris / tref;
+            for (int p = 0; p < 1 + has64; p++) {
+                t0 = cb_cl_now();
+                if (cb_bind_cl(e, &cage, pts, NPTS, &o, (cb_precision)p, &w, &err) != CB_OK) {
+                    fprintf(stderr, "bench_bind: %s\n", err.message);
+                    return 1;
+                }
+                double t = cb_cl_now() - t0;
+                cb_weights_free(&w);
+                double rate = (double)NPTS * (double)cage.ntris / t;
+                double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
+                printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %7s %5.0f%%\n",
+                       p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, tref,
+                       ref_rate * 1e-6, p ? "fp64" : "fp32", t, rate * 1e-6, rate / ref_rate,
+                       mth ? "1%" : "0%", pk[p] > 0 ? 100 * fl / pk[p] : 0.0);
+            }
+        }
+        cb_mesh_free(&cage);
+    }
+    printf("\n'to host': points recomputed by the fp64 reference (Green's exterior points\n"
+           "and any point within 1e-5 (fp32) / 1e-8 (fp64) x diag of the cage); included\n"
+           "in 'dev s'. %% peak assumes %.0f (MVC) / %.0f (Green) flops per pair.\n",
+           FLOPS_MVC, FLOPS_GREEN);
+    free(pts);
+    cb_cl_engine_free(e);
+    return 0;
+}

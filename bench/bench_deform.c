@@ -1,0 +1,118 @@
+/* Deformation throughput: 100k points, a 502-vertex cage, 1 and 64 frames
+ * at once, device (cb_deform_cl fp32/fp64) against the CPU (cb_deform,
+ * OpenBLAS dgemm), with the effective bandwidth of streaming W next to a
+ * copy kernel measured in the same run. Weights are random rows summing to
+ * one (the cost does not depend on their values). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cl_internal.h"
+#include "fixtures.h"
+
+#define NPTS 100000
+#define NV 502
+
+static double copy_bw(cb_cl_engine *e)
+{
+    cb_cl_program *cp;
+    cb_result rc = CB_OK;
+    cb_error *err = NULL;
+    cl_int st;
+    cl_mem a = NULL, b = NULL;
+    double gbs = 0;
+    if (cb_cl_program_get(e, CB_PREC_FP32, &cp, NULL) != CB_OK) return 0;
+    size_t n = (size_t)32 << 20; /* floats: 128 MiB each way */
+    a = clCreateBuffer(e->ctx, CL_MEM_READ_WRITE, n * 4, NULL, &st);
+    CB_CL_ST(st, "clCreateBuffer");
+    b = clCreateBuffer(e->ctx, CL_MEM_READ_WRITE, n * 4, NULL, &st);
+    CB_CL_ST(st, "clCreateBuffer");
+    cl_kernel k = cp->k[CB_K_COPY];
+    CB_CL(clSetKernelArg(k, 0, sizeof a, &a));
+    CB_CL(clSetKernelArg(k, 1, sizeof b, &b));
+    size_t g = n / cp->vw, l = 16;
+    for (int rep = 0; rep < 3; rep++) {
+        double t0 = cb_cl_now();
+        CB_CL(clEnqueueNDRangeKernel(e->queue, k, 1, NULL, &g, &l, 0, NULL, NULL));
+        CB_CL(clFinish(e->queue));
+        double dt = cb_cl_now() - t0;
+        if (rep) gbs = fmax(gbs, 2.0 * (double)n * 4 / dt * 1e-9);
+    }
+cleanup:
+    if (a) clReleaseMemObject(a);
+    if (b) clReleaseMemObject(b);
+    (void)rc;
+    return gbs;
+}
+
+int main(void)
+{
+    cb_cl_engine *e = NULL;
+    cb_error err = {0};
+    if (cb_cl_engine_create(NULL, &e, &err) != CB_OK) {
+        fprintf(stderr, "bench_deform: %s\n", err.message);
+        return 1;
+    }
+    int has64 = cb_cl_engine_device(e)->fp64;
+    cb_mesh cage;
+    if (fx_icosphere(&cage, 3, 1.0) != CB_OK) return 1; /* 642 vertices */
+    cage.nverts = NV; /* only the first NV vertices are used by the weights */
+    cb_weights w = {0};
+    if (cb_weights_alloc(&w, CB_METHOD_MVC, NPTS, NV, 0) != CB_OK) return 1;
+    fx_rng g;
+    fx_rng_seed(&g, 5);
+    for (size_t i = 0; i < NPTS; i++) {
+        double s = 0, *row = w.w + i * NV;
+        for (size_t j = 0; j < NV; j++) s += row[j] = fx_uniform(&g);
+        for (size_t j = 0; j < NV; j++) row[j] /= s;
+    }
+    /* Triangles are irrelevant for affine weights; keep ones in range. */
+    size_t keep = 0;
+    for (size_t t = 0; t < cage.ntris; t++)
+        if (cage.tris[3 * t] < NV && cage.tris[3 * t + 1] < NV && cage.tris[3 * t + 2] < NV) {
+            memmove(cage.tris + 3 * keep, cage.tris + 3 * t, 3 * sizeof *cage.tris);
+            keep++;
+        }
+    cage.ntris = keep;
+    size_t nf_max = 64;
+    double *def = malloc(nf_max * NV * 3 * sizeof *def);
+    double *out = malloc(nf_max * (size_t)NPTS * 3 * sizeof *out);
+    if (!def || !out) return 1;
+    for (size_t i = 0; i < nf_max * NV * 3; i++) def[i] = cage.verts[i % (3 * NV)] + 0.01 * fx_uniform(&g);
+    double bw = copy_bw(e);
+    for (int p = 0; p < 1 + has64; p++) cb_cl_engine_warm(e, (cb_precision)p, &err);
+    printf("device copy kernel: %.1f GB/s (read + write)\n", bw);
+    printf("%d points, %d cage vertices; W streamed once per call\n\n", NPTS, NV);
+    printf("%-12s %6s | %9s %9s %11s\n", "engine", "frames", "call s", "frames/s", "W GB/s");
+    size_t frames[2] = {1, 64};
+    for (int fi = 0; fi < 2; fi++) {
+        size_t nf = frames[fi];
+        for (int eng = 0; eng < 1 + 1 + has64; eng++) {
+            double best = 1e30;
+            for (int rep = 0; rep < 2; rep++) {
+                double t0 = cb_cl_now();
+                cb_result r = eng == 0 ? cb_deform(&w, &cage, def, nf, NULL, NULL, out, &err)
+                                       : cb_deform_cl(e, &w, &cage, def, nf, NULL, NULL,
+                                                      (cb_precision)(eng - 1), out, &err);
+                if (r != CB_OK) {
+                    fprintf(stderr, "bench_deform: %s\n", err.message);
+                    return 1;
+                }
+                best = fmin(best, cb_cl_now() - t0);
+            }
+            size_t rs = eng == 1 ? 4 : 8;
+            printf("%-12s %6zu | %9.3f %9.1f %11.2f\n",
+                   eng == 0 ? "cpu openblas" : eng == 1 ? "opencl fp32" : "opencl fp64", nf, best,
+                   (double)nf / best, (double)NPTS * NV * (double)rs / best * 1e-9);
+        }
+    }
+    printf("\nDevice calls include converting and transposing W (N x C doubles) on the\n"
+           "host every call, which dominates single frames.\n");
+    free(def);
+    free(out);
+    cb_weights_free(&w);
+    cb_mesh_free(&cage);
+    cb_cl_engine_free(e);
+    return 0;
+}

@@ -1,0 +1,78 @@
+/* OpenCL engine internals shared by the lib/cl_ sources. Not installed. */
+#ifndef CB_CL_INTERNAL_H
+#define CB_CL_INTERNAL_H
+
+#include "internal.h"
+
+#define CL_USE_DEPRECATED_OPENCL_1_2_APIS
+#include <CL/cl.h>
+
+#ifndef CL_PLATFORM_NOT_FOUND_KHR
+#define CL_PLATFORM_NOT_FOUND_KHR -1001
+#endif
+
+/* Generated at build time from the kernels directory (lib/tools/embed.c). */
+typedef struct { const char *name; const char *text; } cb_embedded_kernel;
+extern const cb_embedded_kernel cb_embedded_kernels[];
+
+/* Records the failing call and its line in *err, sets rc and jumps to the
+ * function's `cleanup` label. Needs `cb_result rc` and `cb_error *err` in
+ * scope. */
+#define CB_CL(call)                                                          \
+    do {                                                                     \
+        cl_int cb_cl_st_ = (call);                                           \
+        if (cb_cl_st_ != CL_SUCCESS) {                                       \
+            rc = cb_fail(err, CB_ERR_OPENCL, __FILE__, __LINE__, -1,         \
+                         "%.*s failed: %s (%d)", cb_cl_name_len(#call), #call, \
+                         cb_cl_status_name(cb_cl_st_), (int)cb_cl_st_);      \
+            goto cleanup;                                                    \
+        }                                                                    \
+    } while (0)
+
+/* For calls that return an object and report through their last argument:
+ * `x = clCreateBuffer(..., &st); CB_CL_ST(st, "clCreateBuffer");` */
+#define CB_CL_ST(st, name)                                                   \
+    do {                                                                     \
+        if ((st) != CL_SUCCESS) {                                            \
+            rc = cb_fail(err, CB_ERR_OPENCL, __FILE__, __LINE__, -1,         \
+                         "%s failed: %s (%d)", name, cb_cl_status_name(st),  \
+                         (int)(st));                                         \
+            goto cleanup;                                                    \
+        }                                                                    \
+    } while (0)
+
+const char *cb_cl_status_name(cl_int st);
+/* Length of the function name in a call's text ("clFoo(a, b)" -> 5). */
+int cb_cl_name_len(const char *call_text);
+
+enum { CB_K_MVC, CB_K_GREEN, CB_K_DEFORM, CB_K_FMA, CB_K_COPY, CB_K_COUNT };
+
+typedef struct cb_cl_program {
+    cl_program prog;
+    cl_kernel k[CB_K_COUNT];
+    unsigned vw;         /* points per work-item (explicit vector width) */
+} cb_cl_program;
+
+struct cb_cl_engine {
+    cb_cl_device_info info;
+    cl_platform_id platform;
+    cl_device_id device;
+    cl_context ctx;
+    cl_command_queue queue;
+    cb_cl_program prog[2];   /* by cb_precision; prog == NULL until built */
+    char cache_dir[1024];
+    char kernel_dir[1024];   /* "" = embedded sources */
+    int is_pocl;
+};
+
+/* Builds (or loads from cache) the program of precision p. */
+cb_result cb_cl_program_get(cb_cl_engine *e, cb_precision p,
+                            cb_cl_program **out, cb_error *err);
+
+/* Kernel names, for benches and tests that time the raw kernels. */
+extern const char *const cb_cl_kernel_names[CB_K_COUNT];
+
+/* Wall clock in seconds (CLOCK_MONOTONIC). */
+double cb_cl_now(void);
+
+#endif

@@ -1,0 +1,424 @@
+/* The OpenCL engine against the fp64 CPU reference (cb_bind_cpu, cb_deform). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "cl_internal.h"
+#include "fixtures.h"
+
+static cb_cl_engine *engine;
+
+static int setup(void **state)
+{
+    cb_error err = {0};
+    cb_result r = cb_cl_engine_create(NULL, &engine, &err);
+    if (r != CB_OK) fprintf(stderr, "engine: %s\n", err.message);
+    return r == CB_OK ? 0 : -1;
+}
+
+static int teardown(void **state)
+{
+    cb_cl_engine_free(engine);
+    return 0;
+}
+
+/* Points inside, outside and near the surface of cage: n_box uniform in the
+ * cage's box grown by pad (a fraction of its size; negative shrinks), then n_surf on random triangles at offsets of
+ * 0, +-1e-9, +-1e-6, +-1e-4 and +-1e-2 of the diagonal along the normal. */
+static double *make_points(const cb_mesh *cage, size_t n_box, size_t n_surf, double grow,
+                           unsigned seed)
+{
+    double lo[3], hi[3];
+    cb_mesh_bbox(cage, lo, hi);
+    for (int k = 0; k < 3; k++) {
+        double pad = grow * (hi[k] - lo[k]);
+        lo[k] -= pad;
+        hi[k] += pad;
+    }
+    double *p = malloc(3 * (n_box + n_surf) * sizeof *p);
+    if (!p) return NULL;
+    double *b = fx_points_in_box(n_box, lo, hi, NULL, NULL, seed);
+    if (!b) {
+        free(p);
+        return NULL;
+    }
+    memcpy(p, b, 3 * n_box * sizeof *p);
+    free(b);
+    static const double offs[] = {0, 1e-9, -1e-9, 1e-6, -1e-6, 1e-4, -1e-4, 1e-2, -1e-2};
+    double diag = cb_mesh_diagonal(cage);
+    fx_rng g;
+    fx_rng_seed(&g, seed + 1);
+    for (size_t i = 0; i < n_surf; i++) {
+        size_t t = (size_t)(fx_uniform(&g) * (double)cage->ntris) % cage->ntris;
+        const double *a = cage->verts + 3 * cage->tris[3 * t];
+        const double *bb = cage->verts + 3 * cage->tris[3 * t + 1];
+        const double *c = cage->verts + 3 * cage->tris[3 * t + 2];
+        double u = fx_uniform(&g), v = fx_uniform(&g);
+        if (u + v > 1) {
+            u = 1 - u;
+            v = 1 - v;
+        }
+        double n[3];
+        cb_face_normals(cage->verts, cage->tris + 3 * t, 1, n);
+        double off = offs[i % (sizeof offs / sizeof offs[0])] * diag;
+        for (int k = 0; k < 3; k++)
+            p[3 * (n_box + i) + k] = a[k] + u * (bb[k] - a[k]) + v * (c[k] - a[k]) + off * n[k];
+    }
+    return p;
+}
+
+static double max_weight_diff(const cb_mesh *cage, const double *pts, size_t n, cb_method m,
+                              cb_precision prec)
+{
+    cb_bind_options o = {0};
+    o.method = m;
+    cb_weights ref = {0}, dev = {0};
+    cb_error err = {0};
+    assert_int_equal(cb_bind_cpu(cage, pts, n, &o, &ref, &err), CB_OK);
+    cb_result r = cb_bind_cl(engine, cage, pts, n, &o, prec, &dev, &err);
+    if (r != CB_OK) fprintf(stderr, "cb_bind_cl: %s\n", err.message);
+    assert_int_equal(r, CB_OK);
+    assert_int_equal(dev.npoints, n);
+    assert_int_equal(dev.ncols, ref.ncols);
+    assert_int_equal(dev.nphi, ref.nphi);
+    assert_int_equal(dev.npsi, ref.npsi);
+    double worst = 0;
+    for (size_t i = 0; i < n * ref.ncols; i++) {
+        double d = fabs(dev.w[i] - ref.w[i]);
+        if (!(d <= worst)) worst = d; /* NaN propagates */
+    }
+    cb_weights_free(&ref);
+    cb_weights_free(&dev);
+    return worst;
+}
+
+typedef cb_result (*cage_fn)(cb_mesh *);
+static cb_result cube_fixture(cb_mesh *m) { return fx_cube(m, -1, 1); }
+static cb_result star_fixture(cb_mesh *m) { return fx_star_cage(m, 1, 7); }
+
+static void fixtures_match_reference(cb_method method)
+{
+    cage_fn cages[] = {fx_tetra, cube_fixture, fx_lshape, fx_ushape, star_fixture};
+    const char *names[] = {"tetra", "cube", "L", "U", "star"};
+    for (size_t c = 0; c < sizeof cages / sizeof cages[0]; c++) {
+        cb_mesh cage;
+        assert_int_equal(cages[c](&cage), CB_OK);
+        double *pts = make_points(&cage, 600, 400, 0.2, 11 + (unsigned)c);
+        assert_non_null(pts);
+        double d = max_weight_diff(&cage, pts, 1000, method, CB_PREC_FP64);
+        printf("  fp64 %s %s: max |w - w_ref| = %.3g\n", cb_method_name(method), names[c], d);
+        assert_true(d <= 1e-10);
+        free(pts);
+        cb_mesh_free(&cage);
+    }
+}
+
+static void fp64_mvc_matches_the_reference_on_every_fixture(void **state)
+{
+    fixtures_match_reference(CB_METHOD_MVC);
+}
+
+static void fp64_green_matches_the_reference_on_every_fixture(void **state)
+{
+    fixtures_match_reference(CB_METHOD_GREEN);
+}
+
+static void fp64_matches_the_reference_on_a_50k_point_model(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 3), CB_OK);
+    size_t n = 50000;
+    double *pts = make_points(&cage, 45000, 5000, 0.0, 5);
+    assert_non_null(pts);
+    double wn_out = 0;
+    for (size_t i = 0; i < 2000; i++) wn_out += cb_winding_number(&cage, pts + 3 * i) < 0.5;
+    assert_true(wn_out > 0); /* some points are outside */
+    double dm = max_weight_diff(&cage, pts, n, CB_METHOD_MVC, CB_PREC_FP64);
+    double dg = max_weight_diff(&cage, pts, n, CB_METHOD_GREEN, CB_PREC_FP64);
+    printf("  fp64 50k points: mvc %.3g, green %.3g\n", dm, dg);
+    assert_true(dm <= 1e-10);
+    assert_true(dg <= 1e-10);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+/* |sum w v (+ sum psi n) - p| for each point, split by distance to cage. */
+static void fp32_reconstruction(cb_method method)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 2, 9), CB_OK);
+    size_t n = 12000;
+    double *pts = make_points(&cage, 9000, 3000, -0.2, 21);
+    assert_non_null(pts);
+    cb_bind_options o = {0};
+    o.method = method;
+    cb_weights w = {0};
+    cb_error err = {0};
+    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err), CB_OK);
+    double *nrm = malloc(3 * cage.ntris * sizeof *nrm);
+    assert_non_null(nrm);
+    cb_face_normals(cage.verts, cage.tris, cage.ntris, nrm);
+    double diag = cb_mesh_diagonal(&cage), far_worst = 0, near_worst = 0;
+    for (size_t i = 0; i < n; i++) {
+        const double *row = w.w + i * w.ncols;
+        double q[3] = {0, 0, 0};
+        for (size_t v = 0; v < w.nphi; v++)
+            for (int k = 0; k < 3; k++) q[k] += row[v] * cage.verts[3 * v + k];
+        for (size_t t = 0; t < w.npsi; t++)
+            for (int k = 0; k < 3; k++) q[k] += row[w.nphi + t] * nrm[3 * t + k];
+        double e = sqrt((q[0] - pts[3 * i]) * (q[0] - pts[3 * i]) +
+                        (q[1] - pts[3 * i + 1]) * (q[1] - pts[3 * i + 1]) +
+                        (q[2] - pts[3 * i + 2]) * (q[2] - pts[3 * i + 2])) / diag;
+        if (!(e == e)) e = INFINITY;
+        double dist = fx_surface_distance(&cage, pts + 3 * i);
+        if (dist > 1e-3 * diag) far_worst = fmax(far_worst, e);
+        else near_worst = fmax(near_worst, e);
+    }
+    printf("  fp32 %s reconstruction / diag: worst %.3g beyond 1e-3 diag, %.3g within\n",
+           cb_method_name(method), far_worst, near_worst);
+    assert_true(far_worst <= 1e-5);
+    assert_true(near_worst <= 1e-4);
+    free(nrm);
+    free(pts);
+    cb_weights_free(&w);
+    cb_mesh_free(&cage);
+}
+
+static void fp32_mvc_reproduces_points_within_bounds(void **state)
+{
+    fp32_reconstruction(CB_METHOD_MVC);
+}
+
+static void fp32_green_reproduces_points_within_bounds(void **state)
+{
+    fp32_reconstruction(CB_METHOD_GREEN);
+}
+
+static void deform_compare(cb_method method, int displacement)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 4), CB_OK);
+    size_t n = 3000, nf = 5, c3 = 3 * cage.nverts;
+    double *pts = make_points(&cage, n, 0, 0.0, 8);
+    assert_non_null(pts);
+    cb_bind_options o = {0};
+    o.method = method;
+    cb_weights w = {0};
+    assert_int_equal(cb_bind_cpu(&cage, pts, n, &o, &w, NULL), CB_OK);
+    double *def = malloc(nf * c3 * sizeof *def);
+    double *ref = malloc(nf * n * 3 * sizeof *ref), *dev = malloc(nf * n * 3 * sizeof *dev);
+    assert_true(def && ref && dev);
+    fx_rng g;
+    fx_rng_seed(&g, 99);
+    for (size_t f = 0; f < nf; f++)
+        for (size_t i = 0; i < c3; i++)
+            def[f * c3 + i] = 2.0 + 1.5 * cage.verts[i] + 0.2 * (fx_uniform(&g) - 0.5);
+    cb_deform_options dopt = {displacement};
+    assert_int_equal(cb_deform(&w, &cage, def, nf, pts, &dopt, ref, NULL), CB_OK);
+    double scale = 0;
+    for (size_t i = 0; i < nf * n * 3; i++) scale = fmax(scale, fabs(ref[i]));
+    const double tol[2] = {1e-6, 1e-12};
+    for (int p = 0; p < 2; p++) {
+        cb_error err = {0};
+        memset(dev, 0, nf * n * 3 * sizeof *dev);
+        assert_int_equal(cb_deform_cl(engine, &w, &cage, def, nf, pts, &dopt, (cb_precision)p,
+                                      dev, &err),
+                         CB_OK);
+        double worst = 0;
+        for (size_t i = 0; i < nf * n * 3; i++) {
+            double d = fabs(dev[i] - ref[i]);
+            if (!(d <= worst)) worst = d;
+        }
+        printf("  deform %s%s %s: max rel diff %.3g\n", cb_method_name(method),
+               displacement ? " (displacement)" : "", p ? "fp64" : "fp32", worst / scale);
+        assert_true(worst <= tol[p] * scale);
+    }
+    free(def);
+    free(ref);
+    free(dev);
+    free(pts);
+    cb_weights_free(&w);
+    cb_mesh_free(&cage);
+}
+
+static void device_deformation_matches_cb_deform(void **state)
+{
+    deform_compare(CB_METHOD_MVC, 0);
+    deform_compare(CB_METHOD_GREEN, 0);
+    deform_compare(CB_METHOD_MVC, 1);
+    deform_compare(CB_METHOD_GREEN, 1);
+}
+
+typedef struct progress_log {
+    size_t calls, last, total, cancel_at;
+    int monotone;
+} progress_log;
+
+static int on_progress(void *user, const char *stage, size_t done, size_t total)
+{
+    progress_log *l = user;
+    l->calls++;
+    if (done < l->last) l->monotone = 0;
+    l->last = done;
+    l->total = total;
+    assert_string_equal(stage, "mvc");
+    return l->cancel_at && l->calls >= l->cancel_at;
+}
+
+static void progress_is_reported_between_chunks_and_cancel_frees_everything(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 2), CB_OK);
+    size_t n = 3000;
+    double *pts = make_points(&cage, n, 0, 0.0, 3);
+    assert_non_null(pts);
+    cb_bind_options o = {0};
+    o.method = CB_METHOD_MVC;
+    o.progress = on_progress;
+    o.chunk = 256;
+    progress_log l = {0, 0, 0, 0, 1};
+    o.progress_user = &l;
+    cb_weights w = {0};
+    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, NULL), CB_OK);
+    assert_true(l.calls >= n / 256);
+    assert_true(l.monotone);
+    assert_int_equal(l.last, n);
+    assert_int_equal(l.total, n);
+    cb_weights_free(&w);
+
+    progress_log c = {0, 0, 0, 2, 1};
+    o.progress_user = &c;
+    cb_error err = {0};
+    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
+                     CB_ERR_CANCELED);
+    assert_int_equal(c.calls, 2);
+    assert_null(w.w);
+    assert_int_equal(w.npoints, 0);
+    assert_int_equal(w.ncols, 0);
+    assert_int_equal(err.code, CB_ERR_CANCELED);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void device_listing_has_at_least_one_device(void **state)
+{
+    cb_cl_device_info *d = NULL;
+    size_t n = 0;
+    assert_int_equal(cb_cl_list_devices(&d, &n, NULL), CB_OK);
+    assert_true(n >= 1);
+    for (size_t i = 0; i < n; i++) {
+        assert_int_equal(d[i].index, i);
+        assert_true(d[i].name[0] != '\0');
+        assert_true(d[i].compute_units >= 1);
+        assert_true(d[i].global_mem > 0);
+    }
+    const cb_cl_device_info *e = cb_cl_engine_device(engine);
+    assert_non_null(e);
+    assert_string_equal(e->name, d[e->index].name);
+    free(d);
+}
+
+static void bad_device_selector_is_a_clear_error(void **state)
+{
+    cb_cl_options o = {0};
+    cb_cl_engine *e = (cb_cl_engine *)1;
+    cb_error err = {0};
+    o.device = "no-such-device-anywhere";
+    assert_int_equal(cb_cl_engine_create(&o, &e, &err), CB_ERR_INVALID);
+    assert_null(e);
+    assert_non_null(strstr(err.message, "no-such-device-anywhere"));
+    assert_non_null(strstr(err.message, "available"));
+    o.device = "999";
+    assert_int_equal(cb_cl_engine_create(&o, &e, &err), CB_ERR_INVALID);
+    assert_non_null(strstr(err.message, "'999'"));
+    /* Index 0 and a name substring both select a device. */
+    o.device = "0";
+    assert_int_equal(cb_cl_engine_create(&o, &e, &err), CB_OK);
+    cb_cl_engine_free(e);
+}
+
+static void methods_without_a_kernel_are_unsupported(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_tetra(&cage), CB_OK);
+    double p[3] = {0.1, 0.1, 0.1};
+    cb_bind_options o = {0};
+    o.method = CB_METHOD_HARMONIC;
+    cb_weights w = {0};
+    cb_error err = {0};
+    assert_int_equal(cb_bind_cl(engine, &cage, p, 1, &o, CB_PREC_FP32, &w, &err),
+                     CB_ERR_UNSUPPORTED);
+    assert_non_null(strstr(err.message, "harmonic"));
+    assert_null(w.w);
+    cb_mesh_free(&cage);
+}
+
+/* A kernel directory with a syntax error in mvc.cl: the build fails and the
+ * message carries the build log with the file name and line. */
+static void a_broken_kernel_reports_its_file_and_line(void **state)
+{
+    char dir[] = "/tmp/cb_cl_kernels_XXXXXX";
+    assert_non_null(mkdtemp(dir));
+    for (const cb_embedded_kernel *k = cb_embedded_kernels; k->name; k++) {
+        char path[256];
+        snprintf(path, sizeof path, "%s/%s", dir, k->name);
+        FILE *f = fopen(path, "w");
+        assert_non_null(f);
+        fputs(k->text, f);
+        if (!strcmp(k->name, "mvc.cl")) fputs("\nthis is not OpenCL;\n", f);
+        fclose(f);
+    }
+    cb_cl_options o = {0};
+    o.kernel_dir = dir;
+    cb_cl_engine *e = NULL;
+    cb_error err = {0};
+    assert_int_equal(cb_cl_engine_create(&o, &e, &err), CB_OK);
+    assert_int_equal(cb_cl_engine_warm(e, CB_PREC_FP32, &err), CB_ERR_OPENCL);
+    printf("  %s\n", err.message);
+    assert_non_null(strstr(err.message, "clBuildProgram"));
+    assert_non_null(strstr(err.message, "mvc.cl:"));
+    cb_cl_engine_free(e);
+    for (const cb_embedded_kernel *k = cb_embedded_kernels; k->name; k++) {
+        char path[256];
+        snprintf(path, sizeof path, "%s/%s", dir, k->name);
+        remove(path);
+    }
+    rmdir(dir);
+}
+
+static void warming_builds_both_precisions(void **state)
+{
+    cb_error err = {0};
+    assert_int_equal(cb_cl_engine_warm(engine, CB_PREC_FP32, &err), CB_OK);
+    if (cb_cl_engine_device(engine)->fp64)
+        assert_int_equal(cb_cl_engine_warm(engine, CB_PREC_FP64, &err), CB_OK);
+    else
+        assert_int_equal(cb_cl_engine_warm(engine, CB_PREC_FP64, &err), CB_ERR_UNSUPPORTED);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(device_listing_has_at_least_one_device),
+        cmocka_unit_test(bad_device_selector_is_a_clear_error),
+        cmocka_unit_test(warming_builds_both_precisions),
+        cmocka_unit_test(methods_without_a_kernel_are_unsupported),
+        cmocka_unit_test(a_broken_kernel_reports_its_file_and_line),
+        cmocka_unit_test(fp64_mvc_matches_the_reference_on_every_fixture),
+        cmocka_unit_test(fp64_green_matches_the_reference_on_every_fixture),
+        cmocka_unit_test(fp64_matches_the_reference_on_a_50k_point_model),
+        cmocka_unit_test(fp32_mvc_reproduces_points_within_bounds),
+        cmocka_unit_test(fp32_green_reproduces_points_within_bounds),
+        cmocka_unit_test(device_deformation_matches_cb_deform),
+        cmocka_unit_test(progress_is_reported_between_chunks_and_cancel_frees_everything),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
