@@ -66,7 +66,9 @@ printf 'v 0 0 0\nv 1 0 0\nv 0 1 nan\nf 1 2 3\n' >"$T/nan.obj"
 printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n' >"$T/badindex.obj"
 
 # --- check
-check "check accepts a closed cube cage" "$CB" check "$T/cage.obj"
+"$CB" check "$T/cage.obj" >"$T/out"; rc=$?
+check "check accepts a closed cube cage" test "$rc" -eq 0
+check "and says so" grep -q "verdict *ok" "$T/out"
 "$CB" check "$T/cage.obj" --json >"$T/check.json"
 check "check --json reports a closed genus-0 cage" grep -q '"closed": *true' "$T/check.json"
 "$CB" check "$T/open.obj" >"$T/out" 2>"$T/err"; rc=$?
@@ -88,7 +90,7 @@ check "an out-of-range index is exit 2 naming the line" grep -q "badindex.obj:4"
 check "a missing file is exit 2" test "$rc" -eq 2
 
 # --- bind
-"$CB" bind "$T/model.obj" "$T/cage.obj" --method mvc -o "$T/mvc.npy" --dtype f64 >"$T/out" 2>"$T/err"; rc=$?
+"$CB" bind "$T/model.obj" "$T/cage.obj" --method mvc --engine cpu -o "$T/mvc.npy" --dtype f64 >"$T/out" 2>"$T/err"; rc=$?
 check "bind mvc succeeds" test "$rc" -eq 0
 check "bind writes the weights" test -s "$T/mvc.npy"
 check "bind writes the sidecar" test -s "$T/mvc.json"
@@ -102,11 +104,31 @@ P = np.array([[.5,0,0],[-.5,0,0],[0,.5,0],[0,-.5,0],[0,0,.5],[0,0,-.5],[1.5,.2,.
 assert abs(w.sum(1) - 1).max() < 1e-12
 assert abs(w @ V - P).max() < 1e-12
 "
-"$CB" bind "$T/model.obj" "$T/cage.obj" --method green -o "$T/green.npy" >"$T/out" 2>&1; rc=$?
+"$CB" bind "$T/model.obj" "$T/cage.obj" --method green --engine cpu -o "$T/green.npy" >"$T/out" 2>&1; rc=$?
 check "bind green succeeds" test "$rc" -eq 0
 py "numpy loads green weights (7, 8 + 12) in float32" "
 import numpy as np
 w = np.load('$T/green.npy'); assert w.shape == (7, 20) and w.dtype == np.float32, (w.shape, w.dtype)
+"
+# The default engine (OpenCL fp32 when a device exists).
+for m in mvc green; do
+    "$CB" bind "$T/model.obj" "$T/cage.obj" --method $m -o "$T/cl_$m.npy" --dtype f64 >"$T/out" 2>"$T/err"; rc=$?
+    check "bind $m with the default engine succeeds" test "$rc" -eq 0
+    py "the default engine's $m weights agree with the fp64 CPU reference to 1e-5" "
+import numpy as np
+a = np.load('$T/cl_$m.npy'); b = np.load('$T/$m.npy')
+assert a.shape == b.shape and abs(a - b).max() < 1e-5, abs(a - b).max()
+"
+done
+"$CB" bind "$T/model.obj" "$T/cage.obj" --engine gpu 2>"$T/err"; rc=$?
+check "an unknown engine is a usage error (2)" test "$rc" -eq 2
+"$CB" bind "$T/model.obj" "$T/cage.obj" --engine opencl --device no-such-device 2>"$T/err"; rc=$?
+check "an unknown device is exit 2" test "$rc" -eq 2
+check "and the message names the selector" grep -q "no-such-device" "$T/err"
+"$CB" devices --json >"$T/dev.json"; rc=$?
+check "devices --json succeeds" test "$rc" -eq 0
+py "devices lists at least one OpenCL device with its fp64 support" "
+import json; d = json.load(open('$T/dev.json')); assert len(d) >= 1 and 'fp64' in d[0], d
 "
 "$CB" bind "$T/model.obj" "$T/open.obj" -o "$T/x.npy" 2>"$T/err"; rc=$?
 check "bind refuses an open cage with exit 2" test "$rc" -eq 2
@@ -123,7 +145,12 @@ awk '/^v /{printf "v %.17g %.17g %.17g\n", 2*$2+3, 2*$3-1, 2*$4+0.5; next} {prin
 for m in mvc green; do
     "$CB" deform "$T/model.obj" "$T/$m.npy" "$T/moved.obj" -o "$T/def_$m.obj" >/dev/null 2>"$T/err"; rc=$?
     check "deform with $m weights succeeds" test "$rc" -eq 0
-    "$CB" deform "$T/model.obj" "$T/$m.npy" "$T/moved.obj" -o "$T/def_$m.npy" >/dev/null 2>&1
+    "$CB" deform "$T/model.obj" "$T/$m.npy" "$T/moved.obj" -o "$T/def_$m.npy" --engine cpu >/dev/null 2>&1
+    "$CB" deform "$T/model.obj" "$T/$m.npy" "$T/moved.obj" -o "$T/cldef_$m.npy" >/dev/null 2>&1
+    py "$m deformation on the default engine matches the CPU to 1e-5" "
+import numpy as np
+a = np.load('$T/cldef_$m.npy'); b = np.load('$T/def_$m.npy'); assert abs(a - b).max() < 1e-5, abs(a - b).max()
+"
     tol=1e-9; [ "$m" = green ] && tol=1e-5
     py "$m deformation reproduces a uniform scale plus translation" "
 import numpy as np

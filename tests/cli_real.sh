@@ -66,13 +66,19 @@ for name in elephant cow; do
     check "$name: the generated box cage passes validation" test $? -eq 0
     check "$name: every model vertex is inside the cage" grep -q '"outside": *0' "$T/c.json"
     for method in mvc green; do
-        "$CB" bind "$m" "$T/$name-cage.obj" --method "$method" --dtype f64 -o "$T/$name-$method.npy" --json >"$T/q.json" 2>"$T/err"
-        check "$name: bind $method succeeds" test $? -eq 0
-        "$PY" -c "
+        for eng in "cpu fp64 1e-10" "opencl fp64 1e-10" "opencl fp32 1e-5"; do
+            set -- $eng
+            "$CB" bind "$m" "$T/$name-cage.obj" --method "$method" --engine $1 --precision $2 --dtype f64 \
+                -o "$T/$name-$method-$1-$2.npy" --json >"$T/q.json" 2>"$T/err"
+            check "$name: bind $method on $1 $2 succeeds" test $? -eq 0
+            "$PY" -c "
 import json,sys; q=json.load(open('$T/q.json'))
-assert q['err_max_rel'] < 1e-10 and q['pou_max'] < 1e-10, q
-" && ok "$name: $method reproduces every vertex at rest pose to 1e-10 of the diagonal" \
-  || fail "$name: $method rest-pose reconstruction"
+assert q['err_max_rel'] < $3 and q['pou_max'] < $3, q
+" && ok "$name: $method $1 $2 reproduces every vertex at rest pose to $3 of the diagonal" \
+  || fail "$name: $method $1 $2 rest-pose reconstruction"
+        done
+        cp "$T/$name-$method-cpu-fp64.npy" "$T/$name-$method.npy"
+        cp "$T/$name-$method-cpu-fp64.json" "$T/$name-$method.json"
         # Rotate 30 degrees about z, scale 1.5, translate: a similarity.
         awk 'BEGIN{c=cos(0.5235987755982988); s=sin(0.5235987755982988)}
              /^v /{x=$2;y=$3;z=$4; printf "v %.17g %.17g %.17g\n", 1.5*(c*x-s*y)+1, 1.5*(s*x+c*y)-2, 1.5*z+0.25; next} {print}' \
