@@ -470,7 +470,8 @@ typedef struct cb_harmonic_options {
     size_t max_memory;       /* bytes, default 2 GiB; CB_ERR_LIMIT above */
     int exact_correction;    /* nonzero: smallest weighted change restoring
                                 sum w = 1 and sum w v = p (GUIDE §5) */
-    void *cl_engine;         /* cb_cl_engine* (solve on the device) or NULL */
+    void *cl_engine;         /* cb_cl_engine* to solve on the device: not yet
+                                implemented, CB_ERR_UNSUPPORTED; NULL: CPU */
     int linear_boundary;     /* nonzero: boundary cells hold the hat values at
                                 the closest cage point plus the smallest change
                                 (over that triangle's vertex neighbourhood)

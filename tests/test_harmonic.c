@@ -1,0 +1,304 @@
+/* Harmonic coordinates: grid classification, the identities (partition of
+ * unity, linear precision converging with the resolution), non-negativity
+ * and locality on a non-convex cage against MVC, solver agreement, exact
+ * correction, exterior points and the argument errors. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fixtures.h"
+
+#if defined(__SANITIZE_ADDRESS__)
+#define SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define SANITIZED 1
+#endif
+#endif
+#ifndef SANITIZED
+#define SANITIZED 0
+#endif
+
+static double *inside_points(const cb_mesh *cage, size_t n, double margin, unsigned seed)
+{
+    double lo[3], hi[3];
+    cb_mesh_bbox(cage, lo, hi);
+    fx_inside_args a = {cage, margin};
+    double *p = fx_points_in_box(n, lo, hi, fx_keep_inside, &a, seed);
+    assert_non_null(p);
+    return p;
+}
+
+/* max |sum w - 1| and max |sum w v - p| over the points. */
+static void identities(const cb_weights *w, const cb_mesh *cage, const double *pts,
+                       double *pou, double *lin)
+{
+    *pou = 0, *lin = 0;
+    for (size_t i = 0; i < w->npoints; i++) {
+        const double *r = w->w + i * w->ncols;
+        double s = 0, q[3] = {0, 0, 0};
+        for (size_t k = 0; k < w->ncols; k++) {
+            s += r[k];
+            for (int a = 0; a < 3; a++) q[a] += r[k] * cage->verts[3 * k + (size_t)a];
+        }
+        *pou = fmax(*pou, fabs(s - 1));
+        double d = 0;
+        for (int a = 0; a < 3; a++) d += (q[a] - pts[3 * i + (size_t)a]) * (q[a] - pts[3 * i + (size_t)a]);
+        *lin = fmax(*lin, sqrt(d));
+    }
+}
+
+static void cube_cells_are_classified_exactly(void **state)
+{
+    /* [-1,1]^3 at resolution 16: h = 1/8 and every face lies on a grid plane
+     * (all values exact in binary), so the closed-box test marks the two
+     * cell layers touching each face: boundary = 18^3 - 14^3. */
+    cb_mesh cage = {0};
+    assert_int_equal(fx_cube(&cage, -1, 1), CB_OK);
+    double p[3] = {0.1, 0.2, 0.3};
+    cb_harmonic_options o = {.resolution = 16};
+    cb_weights w;
+    cb_harmonic_report r;
+    cb_error e;
+    assert_int_equal(cb_bind_harmonic(&cage, p, 1, &o, &w, &r, &e), CB_OK);
+    assert_int_equal(r.nx, 20);
+    assert_int_equal(r.ny, 20);
+    assert_int_equal(r.nz, 20);
+    assert_true(r.cell == 0.125);
+    assert_int_equal(r.cells_interior, 14 * 14 * 14);
+    assert_int_equal(r.cells_boundary, 18 * 18 * 18 - 14 * 14 * 14);
+    assert_int_equal(r.cells_exterior, 20 * 20 * 20 - 18 * 18 * 18);
+    cb_weights_free(&w);
+    cb_mesh_free(&cage);
+}
+
+static void cube_weights_have_partition_of_unity_and_linear_precision_that_improves_with_resolution(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_cube(&cage, -1, 1), CB_OK);
+    const size_t n = 300;
+    double *pts = inside_points(&cage, n, 0.3, 11);
+    const int res[3] = {16, 32, 64};
+    const int nres = SANITIZED ? 2 : 3;
+    double lin[3];
+    for (int k = 0; k < nres; k++) {
+        cb_harmonic_options o = {.resolution = res[k]};
+        cb_weights w;
+        cb_harmonic_report r;
+        cb_error e;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w, &r, &e), CB_OK);
+        assert_true(r.residual <= 1e-6);
+        assert_true(r.iterations > 0 && r.iterations < 40);
+        assert_int_equal(r.outside_points, 0);
+        assert_true(r.drift_max < 1e-3);
+        double pou;
+        identities(&w, &cage, pts, &pou, &lin[k]);
+        assert_true(pou < 1e-12);
+        /* O(h) error from boundary values taken at the closest cage point */
+        assert_true(lin[k] < 2 * r.cell);
+        assert_true(fabs(r.recon_err_max_rel * cb_points_diagonal(pts, n) - lin[k]) < 1e-9);
+        for (size_t i = 0; i < n * w.ncols; i++) assert_true(w.w[i] >= -1e-6);
+        cb_weights_free(&w);
+    }
+    for (int k = 1; k < nres; k++) assert_true(lin[k] < 0.75 * lin[k - 1]);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+/* The U cage: legs at x in [0,1] and [2,3] (y in [0,2]), bridge y in [2,3]. */
+static int u_vertex(const cb_mesh *m, double x, double y, double z)
+{
+    for (size_t i = 0; i < m->nverts; i++) {
+        const double *v = m->verts + 3 * i;
+        if (v[0] == x && v[1] == y && v[2] == z) return (int)i;
+    }
+    return -1;
+}
+
+static void u_cage_weights_are_nonnegative_and_local_unlike_mvc(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_ushape(&cage), CB_OK);
+    const size_t n = 200;
+    double *pts = inside_points(&cage, n + 1, 0.05, 5);
+    /* last point: deep in the right leg, near its foot */
+    double *q = pts + 3 * n;
+    q[0] = 2.5, q[1] = 0.3, q[2] = 0.5;
+    cb_harmonic_options o = {.resolution = SANITIZED ? 24 : 48};
+    cb_weights w;
+    cb_harmonic_report r;
+    cb_error e;
+    assert_int_equal(cb_bind_harmonic(&cage, pts, n + 1, &o, &w, &r, &e), CB_OK);
+    double mn = 0;
+    for (size_t i = 0; i < (n + 1) * w.ncols; i++) mn = fmin(mn, w.w[i]);
+    assert_true(mn >= -1e-6); /* maximum principle, up to the solver's tolerance */
+    /* the foot of the left leg: (0,0,0) */
+    int v = u_vertex(&cage, 0, 0, 0);
+    assert_true(v >= 0);
+    double harm = w.w[n * w.ncols + (size_t)v];
+    double *mvc = calloc(cage.nverts, sizeof *mvc);
+    assert_non_null(mvc);
+    cb_mvc_point(cage.verts, cage.nverts, cage.tris, cage.ntris, q, 1e-12, mvc, NULL, NULL);
+    assert_true(fabs(harm) < 2e-3);
+    assert_true(fabs(mvc[v]) > 10 * fabs(harm) + 1e-3);
+    free(mvc);
+    cb_weights_free(&w);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void solvers_agree_and_the_thesis_criterion_stops_too_early(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_star_cage(&cage, 1, 3), CB_OK);
+    const size_t n = 100;
+    double *pts = inside_points(&cage, n, 0.05, 9);
+    cb_weights w[3];
+    cb_harmonic_report r[3];
+    for (int s = 0; s < 3; s++) {
+        cb_harmonic_options o = {.resolution = 32, .solver = (cb_harmonic_solver)s};
+        cb_error e;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w[s], &r[s], &e), CB_OK);
+        assert_true(r[s].residual <= 1e-6);
+    }
+    for (int s = 1; s < 3; s++)
+        for (size_t i = 0; i < n * w[0].ncols; i++) assert_true(fabs(w[s].w[i] - w[0].w[i]) < 1e-4);
+    /* Jacobi: the change-based stop fired with a residual far above 1e-6 */
+    assert_true(r[CB_SOLVER_JACOBI].thesis_stop_iteration > 0);
+    assert_true(r[CB_SOLVER_JACOBI].thesis_stop_iteration < r[CB_SOLVER_JACOBI].iterations);
+    assert_true(r[CB_SOLVER_JACOBI].thesis_stop_residual > 1e-5);
+    /* multigrid works far less than plain Jacobi */
+    assert_true(r[CB_SOLVER_MULTIGRID].fine_sweeps * 5 < r[CB_SOLVER_JACOBI].fine_sweeps);
+    for (int s = 0; s < 3; s++) cb_weights_free(&w[s]);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void linear_boundary_values_give_linear_precision_to_solver_tolerance(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_star_cage(&cage, 1, 6), CB_OK);
+    const size_t n = 200;
+    double *pts = inside_points(&cage, n, 0.25, 17); /* stencils clear of exterior cells */
+    double lin[2], pou;
+    for (int b = 0; b < 2; b++) {
+        cb_harmonic_options o = {.resolution = 24, .linear_boundary = b};
+        cb_weights w;
+        cb_harmonic_report r;
+        cb_error e;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w, &r, &e), CB_OK);
+        identities(&w, &cage, pts, &pou, &lin[b]);
+        assert_true(pou < 1e-12);
+        cb_weights_free(&w);
+    }
+    /* hat values: O(h) error; corrected: fp32 grid and 1e-6 residual only */
+    assert_true(lin[0] > 1e-3);
+    print_message("linear precision error: hat %.3g, corrected %.3g\n", lin[0], lin[1]);
+    assert_true(lin[1] < 1e-4);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void exact_correction_restores_both_identities(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_star_cage(&cage, 1, 4), CB_OK);
+    const size_t n = 200;
+    double *pts = inside_points(&cage, n, 0.02, 21);
+    cb_harmonic_options o = {.resolution = 24, .exact_correction = 1};
+    cb_weights w;
+    cb_harmonic_report r;
+    cb_error e;
+    assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w, &r, &e), CB_OK);
+    double pou, lin;
+    identities(&w, &cage, pts, &pou, &lin);
+    assert_true(pou < 1e-10);
+    assert_true(lin < 1e-10);
+    assert_true(r.recon_err_max_rel > 1e-4); /* the raw error is reported */
+    cb_weights_free(&w);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void points_outside_the_cage_get_nearest_hat_values(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_cube(&cage, 0, 1), CB_OK);
+    /* outside, nearest cage point (1, 0.5, 0.25) on face x = 1 */
+    double p[6] = {1.5, 0.5, 0.25, 0.5, 0.5, 0.5};
+    cb_harmonic_options o = {.resolution = 16};
+    cb_weights w;
+    cb_harmonic_report r;
+    cb_error e;
+    assert_int_equal(cb_bind_harmonic(&cage, p, 2, &o, &w, &r, &e), CB_OK);
+    assert_int_equal(r.outside_points, 1);
+    double q[3] = {0, 0, 0}, s = 0;
+    for (size_t k = 0; k < 8; k++) {
+        s += w.w[k];
+        if (w.w[k] != 0) assert_true(cage.verts[3 * k] == 1); /* face x = 1 only */
+        for (int a = 0; a < 3; a++) q[a] += w.w[k] * cage.verts[3 * k + (size_t)a];
+    }
+    assert_true(fabs(s - 1) < 1e-12);
+    assert_true(fabs(q[0] - 1) < 1e-12 && fabs(q[1] - 0.5) < 1e-12 && fabs(q[2] - 0.25) < 1e-12);
+    cb_weights_free(&w);
+    cb_mesh_free(&cage);
+}
+
+static void bad_arguments_are_refused_with_clear_errors(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_cube(&cage, 0, 1), CB_OK);
+    double p[3] = {0.5, 0.5, 0.5};
+    cb_weights w;
+    cb_harmonic_report r;
+    cb_error e;
+    cb_harmonic_options o = {.resolution = 8};
+    assert_int_equal(cb_bind_harmonic(&cage, p, 1, &o, &w, &r, &e), CB_ERR_INVALID);
+    assert_non_null(strstr(e.message, "resolution 8 out of range"));
+    assert_null(w.w);
+    o.resolution = 300;
+    assert_int_equal(cb_bind_harmonic(&cage, p, 1, &o, &w, &r, &e), CB_ERR_INVALID);
+
+    cb_harmonic_options m = {.resolution = 64, .max_memory = 1 << 20};
+    assert_int_equal(cb_bind_harmonic(&cage, p, 1, &m, &w, &r, &e), CB_ERR_LIMIT);
+    assert_non_null(strstr(e.message, "68x68x68"));
+    assert_int_equal(r.nx, 68);
+    assert_true(r.memory_bytes > (1u << 20));
+    assert_null(w.w);
+
+    /* a cube with one triangle missing is not closed */
+    cage.ntris = 11;
+    assert_int_equal(cb_bind_harmonic(&cage, p, 1, NULL, &w, &r, &e), CB_ERR_CAGE);
+    assert_non_null(strstr(e.message, "not closed"));
+    cb_mesh_free(&cage);
+
+    /* a slab thinner than a cell has no interior cell */
+    assert_int_equal(fx_cube(&cage, 0, 1), CB_OK);
+    for (size_t i = 0; i < cage.nverts; i++)
+        if (cage.verts[3 * i + 2] > 0.5) cage.verts[3 * i + 2] = 0.01;
+    double q[3] = {0.5, 0.5, 0.005};
+    cb_harmonic_options s = {.resolution = 16};
+    assert_int_equal(cb_bind_harmonic(&cage, q, 1, &s, &w, &r, &e), CB_ERR_INVALID);
+    assert_non_null(strstr(e.message, "no interior grid cell"));
+    cb_mesh_free(&cage);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(cube_cells_are_classified_exactly),
+        cmocka_unit_test(cube_weights_have_partition_of_unity_and_linear_precision_that_improves_with_resolution),
+        cmocka_unit_test(u_cage_weights_are_nonnegative_and_local_unlike_mvc),
+        cmocka_unit_test(solvers_agree_and_the_thesis_criterion_stops_too_early),
+        cmocka_unit_test(linear_boundary_values_give_linear_precision_to_solver_tolerance),
+        cmocka_unit_test(exact_correction_restores_both_identities),
+        cmocka_unit_test(points_outside_the_cage_get_nearest_hat_values),
+        cmocka_unit_test(bad_arguments_are_refused_with_clear_errors),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,153 @@
+/* Sparse weights: thresholding keeps rows summing to one, CSR structure is
+ * right, and the .npz is what numpy (and scipy.sparse.load_npz, when
+ * installed) reads back. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "fixtures.h"
+
+/* Harmonic weights of a 42-vertex star cage at a coarse grid. */
+static void make_weights(cb_mesh *cage, double **pts, size_t n, cb_weights *w)
+{
+    assert_int_equal(fx_star_cage(cage, 1, 8), CB_OK);
+    double lo[3], hi[3];
+    cb_mesh_bbox(cage, lo, hi);
+    fx_inside_args a = {cage, 0.02};
+    *pts = fx_points_in_box(n, lo, hi, fx_keep_inside, &a, 3);
+    assert_non_null(*pts);
+    cb_harmonic_options o = {.resolution = 24};
+    cb_error e;
+    assert_int_equal(cb_bind_harmonic(cage, *pts, n, &o, w, NULL, &e), CB_OK);
+}
+
+static void sparsified_rows_sum_to_one_and_keep_large_entries(void **state)
+{
+    cb_mesh cage = {0};
+    double *pts;
+    cb_weights w;
+    const size_t n = 150;
+    make_weights(&cage, &pts, n, &w);
+    cb_sparse_weights s;
+    cb_sparse_report r;
+    cb_error e;
+    const double thr = 1e-3;
+    assert_int_equal(cb_weights_sparsify(&w, thr, &cage, pts, &s, &r, &e), CB_OK);
+    assert_int_equal(s.nrows, n);
+    assert_int_equal(s.ncols, cage.nverts);
+    assert_int_equal(s.indptr[0], 0);
+    assert_int_equal((size_t)s.indptr[n], s.nnz);
+    size_t expect = 0;
+    for (size_t i = 0; i < n * w.ncols; i++) expect += fabs(w.w[i]) >= thr;
+    assert_int_equal(s.nnz, expect);
+    assert_true(r.kept_share < 0.9 && r.kept_share > 0);
+    assert_true(fabs(r.kept_share - (double)expect / (double)(n * w.ncols)) < 1e-15);
+    for (size_t i = 0; i < n; i++) {
+        double sum = 0;
+        for (int64_t k = s.indptr[i]; k < s.indptr[i + 1]; k++) {
+            if (k > s.indptr[i]) assert_true(s.indices[k] > s.indices[k - 1]);
+            /* kept entries are the originals scaled by one row factor >= 1 */
+            double orig = w.w[i * w.ncols + (size_t)s.indices[k]];
+            assert_true(fabs(orig) >= thr);
+            assert_true(s.data[k] / orig >= 1 - 1e-12 && s.data[k] / orig < 1.1);
+            sum += s.data[k];
+        }
+        assert_true(fabs(sum - 1) < 1e-12);
+    }
+    assert_true(r.dropped_mass_max > 0 && r.dropped_mass_max < 0.05);
+    assert_true(r.recon_err_max_rel > 0 && r.recon_err_max_rel < 0.05);
+    cb_sparse_weights_free(&s);
+    cb_sparse_weights_free(&s); /* idempotent */
+
+    /* Green weights have psi columns: refused */
+    cb_weights g = w;
+    g.npsi = 1;
+    assert_int_equal(cb_weights_sparsify(&g, thr, NULL, NULL, &s, &r, &e), CB_ERR_INVALID);
+    cb_weights_free(&w);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void npz_file_is_read_back_by_numpy(void **state)
+{
+    if (access("/usr/bin/python3", X_OK) != 0) skip();
+    cb_mesh cage = {0};
+    double *pts;
+    cb_weights w;
+    const size_t n = 60;
+    make_weights(&cage, &pts, n, &w);
+    cb_sparse_weights s;
+    cb_error e;
+    assert_int_equal(cb_weights_sparsify(&w, 1e-2, NULL, NULL, &s, NULL, &e), CB_OK);
+    /* the dense form of the sparse matrix, as the reference */
+    double *dense = calloc(n * w.ncols, sizeof *dense);
+    assert_non_null(dense);
+    for (size_t i = 0; i < n; i++)
+        for (int64_t k = s.indptr[i]; k < s.indptr[i + 1]; k++)
+            dense[i * w.ncols + (size_t)s.indices[k]] = s.data[k];
+    char dir[] = "/tmp/cb_sparse_XXXXXX";
+    assert_non_null(mkdtemp(dir));
+    char npz[64], npy[64], cmd[2048];
+    snprintf(npz, sizeof npz, "%s/w.npz", dir);
+    snprintf(npy, sizeof npy, "%s/dense.npy", dir);
+    assert_int_equal(cb_npz_write_csr(npz, &s, CB_DTYPE_F64, &e), CB_OK);
+    size_t shape[2] = {n, w.ncols};
+    assert_int_equal(cb_npy_write(npy, CB_DTYPE_F64, dense, shape, 2, &e), CB_OK);
+    snprintf(cmd, sizeof cmd,
+             "/usr/bin/python3 - '%s' '%s' <<'EOF'\n"
+             "import sys, zipfile, numpy as np\n"
+             "zf = zipfile.ZipFile(sys.argv[1]); assert zf.testzip() is None\n"
+             "assert all(i.compress_type == zipfile.ZIP_STORED for i in zf.infolist())\n"
+             "z = np.load(sys.argv[1])\n"
+             "fmt = z['format'].item(); fmt = fmt.decode() if isinstance(fmt, bytes) else fmt\n"
+             "assert fmt == 'csr', fmt\n"
+             "d, ix, ip, sh = z['data'], z['indices'], z['indptr'], z['shape']\n"
+             "assert ix.dtype == np.int32 and ip.dtype == np.int64 and sh.dtype == np.int64\n"
+             "assert d.dtype == np.float64 and sh.shape == (2,)\n"
+             "ref = np.load(sys.argv[2]); assert tuple(sh) == ref.shape\n"
+             "D = np.zeros(tuple(sh))\n"
+             "for r in range(sh[0]): D[r, ix[ip[r]:ip[r+1]]] = d[ip[r]:ip[r+1]]\n"
+             "assert np.array_equal(D, ref)\n"
+             "try:\n"
+             "    import scipy.sparse as sp\n"
+             "    assert np.array_equal(sp.load_npz(sys.argv[1]).toarray(), ref)\n"
+             "except ImportError:\n"
+             "    pass\n"
+             "EOF",
+             npz, npy);
+    assert_int_equal(system(cmd), 0);
+    /* float32 data too */
+    assert_int_equal(cb_npz_write_csr(npz, &s, CB_DTYPE_F32, &e), CB_OK);
+    snprintf(cmd, sizeof cmd,
+             "/usr/bin/python3 -c \"import numpy as np, sys; z = np.load('%s'); "
+             "sys.exit(0 if z['data'].dtype == np.float32 and z['data'].size == %zu else 1)\"",
+             npz, s.nnz);
+    assert_int_equal(system(cmd), 0);
+    /* unwritable path */
+    assert_int_equal(cb_npz_write_csr("/nonexistent/dir/w.npz", &s, CB_DTYPE_F64, &e), CB_ERR_IO);
+    assert_non_null(strstr(e.message, "cannot create"));
+    remove(npz);
+    remove(npy);
+    rmdir(dir);
+    free(dense);
+    cb_sparse_weights_free(&s);
+    cb_weights_free(&w);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(sparsified_rows_sum_to_one_and_keep_large_entries),
+        cmocka_unit_test(npz_file_is_read_back_by_numpy),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
