@@ -52,13 +52,17 @@ LIBA    := $(BUILD)/libcagebind.a
 CLIENT  := $(BUILD)/cagebind
 SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 
+# V=1 shows the full commands.
+Q := $(if $(filter 1,$(V)),,@)
+
 .PHONY: all test sanitize bench fuzz clean
 .SECONDARY:
 all: $(LIBA) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN)
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(@D)
-	$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
+	@$(if $(Q),echo "  CC      $<")
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
 
 # Kernel sources are embedded into the library at build time.
 $(BUILD)/tools/embed: lib/tools/embed.c
@@ -74,14 +78,16 @@ $(BUILD)/gen/kernels.o: $(BUILD)/gen/kernels.c
 
 $(LIBA): $(LIB_OBJ)
 	@rm -f $@
-	ar rcs $@ $^
+	$(Q)ar rcs $@ $^
 
 $(CLIENT): $(CLIENT_OBJ) $(LIBA)
-	$(CC) $(LDFLAGS) $(CLIENT_OBJ) $(LIBA) $(LIBS_CLIENT) -o $@
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $(CLIENT_OBJ) $(LIBA) $(LIBS_CLIENT) -o $@
 
 ifneq ($(SERVER),)
 $(SERVER): $(SERVER_OBJ) $(LIBA)
-	$(CC) $(LDFLAGS) $(SERVER_OBJ) $(LIBA) $(LIBS_SERVER) -o $@
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $(SERVER_OBJ) $(LIBA) $(LIBS_SERVER) -o $@
 endif
 
 # Server sources other than main.c, for API tests that link them.
@@ -90,13 +96,16 @@ SERVER_LIB_OBJ := $(filter-out $(BUILD)/server/main.o,$(SERVER_OBJ))
 # API tests (tests/test_api*.c) also link the daemon's objects.
 API_TEST_BIN := $(filter $(BUILD)/tests/test_api%,$(TEST_BIN))
 $(API_TEST_BIN): $(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA)
-	$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA) -lcmocka -lcurl $(LIBS_SERVER) -o $@
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA) -lcmocka -lcurl $(LIBS_SERVER) -o $@
 
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(LIBA)
-	$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) -lcmocka $(LIBS_ENGINE) -o $@
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) -lcmocka $(LIBS_ENGINE) -o $@
 
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(SUPPORT_OBJ) $(LIBA)
-	$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) $(LIBS_ENGINE) -o $@
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) $(LIBS_ENGINE) -o $@
 
 test: all
 	@bash tests/run.sh $(BUILD)
