@@ -9,7 +9,14 @@
  * outward normal) and add alpha to phi of t's vertices and beta to psi_t.
  * Points within tol of the surface take the extension alone (the raw
  * coordinates are singular there), so they follow the nearest face exactly.
+ *
+ * The exact closest-point search (O(F) per point) runs only where its answer
+ * is needed: for exterior points (the face of the extension), and for points
+ * that some face's plane passes within NEAR_TOL of (the distance to a face
+ * is at least the distance to its plane, which the Green loop computes
+ * anyway), so interior points away from the surface skip it.
  */
+#include "coords_internal.h"
 #include "internal.h"
 
 #include <math.h>
@@ -17,6 +24,10 @@
 
 #define DEFAULT_TOL_REL 1e-10
 #define DEFAULT_CHUNK 4096
+/* Plane distance, in units of tol, below which a point is checked against
+ * the surface: a margin for the rounding of the plane distance (about eps
+ * times the distance to the face's vertices, far below tol). */
+#define NEAR_TOL 2.0
 
 /* Affine coordinates of p in the frame of triangle t: p = sum a_k v_k + b n. */
 static void face_frame(const double *verts, const uint32_t *f, const double *n,
@@ -87,7 +98,11 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
     const char *stage = green ? "green" : "mvc";
     const double tol = (opt->tol_rel > 0 ? opt->tol_rel : DEFAULT_TOL_REL) * cb_mesh_diagonal(cage);
     const size_t chunk = opt->chunk ? opt->chunk : DEFAULT_CHUNK;
-    double *dist = NULL, *normals = NULL;
+    double *normals = NULL;
+    cb_mvc_ctx mvc;
+    cb_green_ctx gc;
+    memset(&mvc, 0, sizeof mvc);
+    memset(&gc, 0, sizeof gc);
 
     rc = cb_weights_alloc(out, opt->method, npts, nv, green ? nt : 0);
     if (rc != CB_OK) {
@@ -95,14 +110,14 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
                      nv + (green ? nt : 0));
         goto cleanup;
     }
-    /* Per-cage data, computed once per bind. */
+    /* Per-cage data and per-point scratch, allocated once per bind. */
     if (green) {
         normals = cb_alloc_array(3 * nt, sizeof *normals);
         if (!normals) goto nomem;
         cb_face_normals(cage->verts, cage->tris, nt, normals);
+        if (cb_green_ctx_init(&gc, cage->verts, nv, cage->tris, nt) != CB_OK) goto nomem;
     } else {
-        dist = cb_alloc_array(nv, sizeof *dist);
-        if (!dist) goto nomem;
+        if (cb_mvc_ctx_init(&mvc, cage->verts, nv, cage->tris, nt) != CB_OK) goto nomem;
     }
 
     for (size_t start = 0; start < npts; start += chunk) {
@@ -111,19 +126,26 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
             const double *p = pts + 3 * i;
             double *row = out->w + i * out->ncols;
             if (!green) {
-                cb_mvc_point(cage->verts, nv, cage->tris, nt, p, tol, row, NULL, dist);
+                cb_mvc_ctx_point(&mvc, p, tol, row, NULL, NULL);
                 continue;
             }
-            double *phi = row, *psi = row + nv, alpha[3], beta;
-            size_t t;
-            double dsurf = cb_surface_closest(cage->verts, cage->tris, nt, p, &t, NULL);
-            if (dsurf <= tol) {
-                memset(row, 0, out->ncols * sizeof *row);
-            } else {
-                cb_green_point(cage->verts, nv, cage->tris, nt, p, tol, phi, psi);
+            double *phi = row, *psi = row + nv, alpha[3], beta, hmin;
+            size_t t = 0;
+            cb_green_ctx_point(&gc, p, phi, psi, &hmin);
+            /* t: the nearest face, searched only where needed. */
+            int searched = 0, on = 0;
+            if (gc.degenerate || hmin <= NEAR_TOL * tol) {
+                searched = 1;
+                if (cb_surface_closest(cage->verts, cage->tris, nt, p, &t, NULL) <= tol) {
+                    memset(row, 0, out->ncols * sizeof *row);
+                    on = 1;
+                }
+            }
+            if (!on) {
                 double wn = 0.0; /* sum phi is the winding number */
                 for (size_t k = 0; k < nv; k++) wn += phi[k];
                 if (wn >= 0.5) continue;
+                if (!searched) cb_surface_closest(cage->verts, cage->tris, nt, p, &t, NULL);
             }
             face_frame(cage->verts, cage->tris + 3 * t, normals + 3 * t, p, alpha, &beta);
             for (int k = 0; k < 3; k++) phi[cage->tris[3 * t + k]] += alpha[k];
@@ -141,8 +163,9 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
 nomem:
     rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
 cleanup:
-    free(dist);
     free(normals);
+    cb_mvc_ctx_free(&mvc);
+    cb_green_ctx_free(&gc);
     if (rc != CB_OK) cb_weights_free(out);
     return rc;
 }

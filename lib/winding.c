@@ -5,14 +5,21 @@
  * for nearly 2*pi angles); divided by 4*pi it is 1 inside a closed outward
  * cage and 0 outside (Jacobson, Kavan, Sorkine-Hornung 2013). A point in the
  * plane of a triangle but outside it gets 0 from that triangle, not 2*pi.
+ *
+ * Classification needs the closest-point search (O(F)) only for points that
+ * some face's plane passes near: the distance to a face is at least the
+ * distance to its plane, which costs a dot product next to the solid angle.
  */
 #include "internal.h"
 
 #include <math.h>
 #include <string.h>
 
+/* Signed solid angle of triangle abc at p; with N (its area vector, |N| in
+ * N[3]) non-NULL, *h gets p's distance to its plane (from the nearest
+ * vertex, error eps times that vertex's distance). */
 static double solid_angle(const double *a, const double *b, const double *c,
-                          const double p[3])
+                          const double p[3], const double *N, double *h)
 {
     double e0[3], e1[3], e2[3];
     for (int k = 0; k < 3; k++) {
@@ -23,6 +30,10 @@ static double solid_angle(const double *a, const double *b, const double *c,
     double l0 = sqrt(e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2]);
     double l1 = sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
     double l2 = sqrt(e2[0] * e2[0] + e2[1] * e2[1] + e2[2] * e2[2]);
+    if (N) {
+        const double *en = l0 <= l1 ? (l0 <= l2 ? e0 : e2) : (l1 <= l2 ? e1 : e2);
+        *h = fabs(N[0] * en[0] + N[1] * en[1] + N[2] * en[2]) / N[3];
+    }
     double det = e0[0] * (e1[1] * e2[2] - e1[2] * e2[1]) -
                  e0[1] * (e1[0] * e2[2] - e1[2] * e2[0]) +
                  e0[2] * (e1[0] * e2[1] - e1[1] * e2[0]);
@@ -43,7 +54,7 @@ double cb_winding_number(const cb_mesh *cage, const double p[3])
     for (size_t t = 0; t < cage->ntris; t++) {
         const uint32_t *f = cage->tris + 3 * t;
         sum += solid_angle(cage->verts + 3 * (size_t)f[0], cage->verts + 3 * (size_t)f[1],
-                           cage->verts + 3 * (size_t)f[2], p);
+                           cage->verts + 3 * (size_t)f[2], p, NULL, NULL);
     }
     return sum / (4.0 * M_PI);
 }
@@ -140,17 +151,43 @@ cb_result cb_classify_points(const cb_mesh *cage, const double *pts, size_t n,
                            "classify: point %zu has a non-finite coordinate", i / 3);
     if (tol_rel == 0) tol_rel = 1e-10;
     double tol = tol_rel * cb_mesh_diagonal(cage);
+    const size_t nt = cage->ntris;
+    const double *V = cage->verts;
+    /* Area vectors and their lengths; a zero-area face has no plane, so
+     * with one every point is searched. */
+    double *fn = cb_alloc_array(4 * nt, sizeof *fn);
+    if (!fn) return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "classify: out of memory");
+    int degenerate = 0;
+    for (size_t t = 0; t < nt; t++) {
+        const double *a = V + 3 * (size_t)cage->tris[3 * t], *b = V + 3 * (size_t)cage->tris[3 * t + 1],
+                     *d = V + 3 * (size_t)cage->tris[3 * t + 2];
+        double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+        double *N = fn + 4 * t;
+        N[0] = u[1] * v[2] - u[2] * v[1];
+        N[1] = u[2] * v[0] - u[0] * v[2];
+        N[2] = u[0] * v[1] - u[1] * v[0];
+        N[3] = sqrt(N[0] * N[0] + N[1] * N[1] + N[2] * N[2]);
+        if (!(N[3] > 0)) degenerate = 1;
+    }
     size_t c[3] = {0, 0, 0};
     for (size_t i = 0; i < n; i++) {
         const double *p = pts + 3 * i;
-        uint8_t k;
-        if (cb_surface_closest(cage->verts, cage->tris, cage->ntris, p, NULL, NULL) <= tol)
+        double sum = 0.0, hmin = INFINITY;
+        for (size_t t = 0; t < nt; t++) {
+            const uint32_t *f = cage->tris + 3 * t;
+            double h = INFINITY;
+            sum += solid_angle(V + 3 * (size_t)f[0], V + 3 * (size_t)f[1], V + 3 * (size_t)f[2], p,
+                               fn[4 * t + 3] > 0 ? fn + 4 * t : NULL, &h);
+            if (h < hmin) hmin = h;
+        }
+        uint8_t k = sum / (4.0 * M_PI) > 0.5 ? CB_INSIDE : CB_OUTSIDE;
+        /* 2 tol: a margin for the rounding of h, far below tol. */
+        if ((degenerate || hmin <= 2.0 * tol) && cb_surface_closest(V, cage->tris, nt, p, NULL, NULL) <= tol)
             k = CB_ON;
-        else
-            k = cb_winding_number(cage, p) > 0.5 ? CB_INSIDE : CB_OUTSIDE;
         c[k]++;
         if (cls) cls[i] = k;
     }
+    free(fn);
     if (counts) memcpy(counts, c, sizeof c);
     return CB_OK;
 }

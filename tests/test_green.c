@@ -206,6 +206,81 @@ static void green_reproduce_every_point_and_sum_to_one(void **state)
     }
 }
 
+/* The bind searches for the nearest face only where some face's plane comes
+ * near p. Points within tol of a face (either side) must still be caught and
+ * get that face's extension alone: phi = barycentric coordinates of the
+ * projection, psi = signed offset, every other entry exactly 0. Points a few
+ * tol inside get the raw coordinates (sum phi = 1 from the whole cage). */
+static void green_bind_catches_every_point_within_tol_of_the_surface(void **state)
+{
+    for (int f = 0; f < NFIX; f++) {
+        cb_mesh m;
+        load_fixture(f, &m);
+        size_t nv = m.nverts, nt = m.ntris, per = 6, n = per * nt;
+        double tol = 1e-10 * cb_mesh_diagonal(&m);
+        const double offs[6] = {0.0, 0.4, -0.4, 0.9, -1.5, -6.0}; /* in units of tol, + outward */
+        double *p = malloc(3 * n * sizeof *p), *bary = malloc(3 * nt * sizeof *bary);
+        assert_non_null(p);
+        assert_non_null(bary);
+        fx_rng g;
+        fx_rng_seed(&g, 4242 + (unsigned)f);
+        for (size_t t = 0; t < nt; t++) {
+            /* a point well inside the triangle, so that t is its only nearest face */
+            double a = 0.2 + 0.3 * fx_uniform(&g), b = 0.2 + 0.3 * fx_uniform(&g);
+            if (a + b > 0.8) a *= 0.5, b *= 0.5;
+            double bc[3] = {1 - a - b, a, b}, nrm[3], q[3] = {0, 0, 0};
+            unit_normal(&m, t, nrm);
+            for (int k = 0; k < 3; k++) {
+                bary[3 * t + k] = bc[k];
+                for (int c = 0; c < 3; c++) q[c] += bc[k] * m.verts[3 * (size_t)m.tris[3 * t + k] + c];
+            }
+            for (size_t s = 0; s < per; s++)
+                for (int c = 0; c < 3; c++) p[3 * (per * t + s) + c] = q[c] + offs[s] * tol * nrm[c];
+        }
+        cb_weights w;
+        bind_green(&m, p, n, &w);
+        double worst_phi = 0, worst_psi = 0, worst_pu = 0;
+        for (size_t t = 0; t < nt; t++) {
+            for (size_t s = 0; s < per; s++) {
+                const double *row = w.w + (per * t + s) * w.ncols;
+                if (s >= 4) { /* beyond tol, inside: raw coordinates of the whole cage */
+                    double sum = 0;
+                    size_t nz = 0;
+                    for (size_t j = 0; j < nv; j++) sum += row[j];
+                    for (size_t j = 0; j < nt; j++) nz += row[nv + j] != 0.0;
+                    worst_pu = fmax(worst_pu, fabs(sum - 1));
+                    assert_true(nz > 1);
+                    continue;
+                }
+                for (size_t j = 0; j < nv; j++) {
+                    double expect = 0;
+                    int mine = 0;
+                    for (int k = 0; k < 3; k++)
+                        if (m.tris[3 * t + k] == j) expect += bary[3 * t + k], mine = 1;
+                    if (mine)
+                        worst_phi = fmax(worst_phi, fabs(row[j] - expect));
+                    else
+                        assert_true(row[j] == 0.0);
+                }
+                for (size_t j = 0; j < nt; j++) {
+                    if (j == t)
+                        worst_psi = fmax(worst_psi, fabs(row[nv + j] - offs[s] * tol) / tol);
+                    else
+                        assert_true(row[nv + j] == 0.0);
+                }
+            }
+        }
+        print_message("green %-6s near-surface: worst |phi - bary| %.2e, |psi - offset|/tol %.2e, "
+                      "|sum phi - 1| beyond tol %.2e\n", fix_names[f], worst_phi, worst_psi, worst_pu);
+        assert_true(worst_phi <= 1e-12);
+        assert_true(worst_psi <= 1e-3);
+        assert_true(worst_pu <= 1e-10);
+        cb_weights_free(&w);
+        free(p), free(bary);
+        cb_mesh_free(&m);
+    }
+}
+
 static void green_raw_coordinates_reproduce_inside_and_vanish_outside(void **state)
 {
     for (int f = 0; f < NFIX; f++) {
@@ -397,6 +472,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(green_reproduce_every_point_and_sum_to_one),
+        cmocka_unit_test(green_bind_catches_every_point_within_tol_of_the_surface),
         cmocka_unit_test(green_raw_coordinates_reproduce_inside_and_vanish_outside),
         cmocka_unit_test(green_reproduce_a_similarity_of_the_cage_inside_and_outside),
         cmocka_unit_test(green_are_not_affine_invariant),

@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "coords_internal.h"
 #include "fixtures.h"
 
 enum { NFIX = 5 };
@@ -465,6 +466,70 @@ static void mvc_are_continuous_across_the_plane_of_faces_outside_them(void **sta
     cb_mesh_free(&m);
 }
 
+/* The bind shares vertex and edge terms between triangles (cb_mvc_ctx);
+ * cb_mvc_point computes them per triangle. Both must give the same weights,
+ * special cases included, on every acceptance point. */
+static void bind_agrees_with_the_per_point_entry_everywhere(void **state)
+{
+    for (int f = 0; f < NFIX; f++) {
+        cb_mesh m;
+        load_fixture(f, &m);
+        size_t n, nv = m.nverts;
+        double *p = acceptance_points(&m, &n, 900 + (unsigned)f);
+        cb_weights w;
+        bind(&m, p, n, CB_METHOD_MVC, &w);
+        double *ref = malloc(nv * sizeof *ref), tol = 1e-10 * cb_mesh_diagonal(&m), worst = 0;
+        assert_non_null(ref);
+        size_t on = 0;
+        for (size_t i = 0; i < n; i++) {
+            on += (size_t)cb_mvc_point(m.verts, nv, m.tris, m.ntris, p + 3 * i, tol, ref, NULL, NULL);
+            for (size_t j = 0; j < nv; j++) worst = fmax(worst, fabs(w.w[i * nv + j] - ref[j]));
+        }
+        print_message("mvc %-6s: worst |bind - cb_mvc_point| %.2e (%zu points on the surface)\n", fix_names[f],
+                      worst, on);
+        assert_true(on >= m.nverts + 7 * m.ntris); /* vertices, edge and face points */
+        assert_true(worst <= 1e-12);
+        cb_weights_free(&w);
+        free(ref), free(p);
+        cb_mesh_free(&m);
+    }
+}
+
+/* Each edge of a closed, consistently oriented cage is used by two faces in
+ * opposite directions; the edge table records exactly that. */
+static void edge_table_of_a_closed_cage_pairs_opposite_half_edges(void **state)
+{
+    for (int f = 0; f < NFIX; f++) {
+        cb_mesh m;
+        load_fixture(f, &m);
+        cb_cage_topo t;
+        assert_int_equal(cb_cage_topo_build(&t, m.tris, m.ntris), CB_OK);
+        assert_int_equal(t.ne, 3 * m.ntris / 2);
+        assert_int_equal(m.nverts - t.ne + m.ntris, 2); /* Euler: every fixture is a sphere */
+        size_t *fwd = calloc(t.ne, sizeof *fwd), *rev = calloc(t.ne, sizeof *rev);
+        assert_non_null(fwd);
+        assert_non_null(rev);
+        for (size_t e = 0; e < t.ne; e++) assert_true(t.edge[2 * e] < t.edge[2 * e + 1]);
+        for (size_t s = 0; s < 3 * m.ntris; s++) {
+            size_t e = t.fedge[s] >> 1, fc = s / 3, k = s % 3;
+            assert_true(e < t.ne);
+            uint32_t from = m.tris[3 * fc + (k + 1) % 3], to = m.tris[3 * fc + (k + 2) % 3];
+            if (t.fedge[s] & 1) {
+                assert_true(from == t.edge[2 * e + 1] && to == t.edge[2 * e]);
+                rev[e]++;
+            } else {
+                assert_true(from == t.edge[2 * e] && to == t.edge[2 * e + 1]);
+                fwd[e]++;
+            }
+        }
+        for (size_t e = 0; e < t.ne; e++) assert_true(fwd[e] == 1 && rev[e] == 1);
+        free(fwd), free(rev);
+        cb_cage_topo_free(&t);
+        cb_cage_topo_free(&t); /* idempotent */
+        cb_mesh_free(&m);
+    }
+}
+
 typedef struct progress_log {
     size_t calls, last_done, total;
     size_t cancel_at; /* cancel on this call (1-based), 0 never */
@@ -584,6 +649,8 @@ int main(void)
         cmocka_unit_test(mvc_on_the_surface_interpolate_the_triangle),
         cmocka_unit_test(mvc_point_returns_distances_and_unnormalized_weights),
         cmocka_unit_test(mvc_are_continuous_across_the_plane_of_faces_outside_them),
+        cmocka_unit_test(bind_agrees_with_the_per_point_entry_everywhere),
+        cmocka_unit_test(edge_table_of_a_closed_cage_pairs_opposite_half_edges),
         cmocka_unit_test(bind_reports_progress_per_chunk_and_cancels_with_zeroed_output),
         cmocka_unit_test(bind_rejects_bad_arguments_with_precise_errors),
     };

@@ -124,6 +124,68 @@ static void classify_counts_inside_outside_and_on(void **state)
     cb_mesh_free(&m);
 }
 
+/* Classification skips the closest-point search where no face's plane comes
+ * near; it must agree with the definition (ON within tol of the surface,
+ * else by winding number) in a band of a few tol around every face, edge
+ * and vertex of a non-convex and a star-shaped cage. */
+static void classify_agrees_with_its_definition_near_the_surface(void **state)
+{
+    for (int f = 0; f < 2; f++) {
+        cb_mesh m;
+        assert_int_equal(f == 0 ? fx_ushape(&m) : fx_star_cage(&m, 1, 7), CB_OK);
+        const double offs[9] = {0.0, 0.5, -0.5, 0.9, -0.9, 1.5, -1.5, 3.0, -3.0};
+        double tol = 1e-10 * cb_mesh_diagonal(&m);
+        size_t per = 9 + 2, n = per * m.ntris, k = 0;
+        double *p = malloc(3 * n * sizeof *p);
+        assert_non_null(p);
+        fx_rng g;
+        fx_rng_seed(&g, 77 + (unsigned)f);
+        for (size_t t = 0; t < m.ntris; t++) {
+            const double *v[3];
+            for (int j = 0; j < 3; j++) v[j] = m.verts + 3 * (size_t)m.tris[3 * t + j];
+            double u[3], w[3], nrm[3], q[3];
+            for (int c = 0; c < 3; c++) u[c] = v[1][c] - v[0][c], w[c] = v[2][c] - v[0][c];
+            nrm[0] = u[1] * w[2] - u[2] * w[1];
+            nrm[1] = u[2] * w[0] - u[0] * w[2];
+            nrm[2] = u[0] * w[1] - u[1] * w[0];
+            double l = sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+            for (int c = 0; c < 3; c++) nrm[c] /= l, q[c] = (v[0][c] + v[1][c] + v[2][c]) / 3;
+            for (int s = 0; s < 9; s++, k++)
+                for (int c = 0; c < 3; c++) p[3 * k + c] = q[c] + offs[s] * tol * nrm[c];
+            /* 0.5 tol from an edge midpoint and from a vertex, random direction */
+            for (int s = 0; s < 2; s++, k++) {
+                double dir[3], dl = 0;
+                for (int c = 0; c < 3; c++) dir[c] = fx_uniform(&g) - 0.5, dl += dir[c] * dir[c];
+                dl = sqrt(dl);
+                for (int c = 0; c < 3; c++)
+                    p[3 * k + c] = (s ? v[0][c] : 0.5 * (v[0][c] + v[1][c])) + 0.5 * tol * dir[c] / dl;
+            }
+        }
+        assert_int_equal(k, n);
+        uint8_t *cls = malloc(n);
+        assert_non_null(cls);
+        size_t counts[3];
+        cb_error err = {0};
+        assert_int_equal(cb_classify_points(&m, p, n, 1e-10, cls, counts, &err), CB_OK);
+        size_t on = 0;
+        for (size_t i = 0; i < n; i++) {
+            uint8_t expect;
+            if (cb_surface_closest(m.verts, m.tris, m.ntris, p + 3 * i, NULL, NULL) <= tol)
+                expect = CB_ON;
+            else
+                expect = cb_winding_number(&m, p + 3 * i) > 0.5 ? CB_INSIDE : CB_OUTSIDE;
+            assert_int_equal(cls[i], expect);
+            on += expect == CB_ON;
+        }
+        assert_int_equal(on, 7 * m.ntris); /* |offset| <= 0.9 tol, edge and vertex points */
+        assert_int_equal(counts[CB_ON], on);
+        assert_int_equal(counts[CB_INSIDE], 2 * m.ntris);
+        assert_int_equal(counts[CB_OUTSIDE], 2 * m.ntris);
+        free(p), free(cls);
+        cb_mesh_free(&m);
+    }
+}
+
 static void classify_rejects_bad_input(void **state)
 {
     cb_mesh m;
@@ -151,6 +213,7 @@ int main(void)
         cmocka_unit_test(winding_in_the_plane_of_faces_outside_them_is_zero),
         cmocka_unit_test(surface_closest_finds_the_face_edge_or_vertex),
         cmocka_unit_test(classify_counts_inside_outside_and_on),
+        cmocka_unit_test(classify_agrees_with_its_definition_near_the_surface),
         cmocka_unit_test(classify_rejects_bad_input),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
