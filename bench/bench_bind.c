@@ -11,6 +11,8 @@
 #include "cl_internal.h"
 #include "fixtures.h"
 
+/* Defaults; `bench_bind [npts [tris-list [mvc|green]]]`, e.g.
+ * `bench_bind 20000 2000 green`, runs a quicker subset. */
 #define NPTS 100000
 #define NREF 4000
 /* Approximate flops per point-face pair, counted from the kernel sources
@@ -109,7 +111,7 @@ cleanup:
     return gflops;
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
     cb_cl_engine *e = NULL;
     cb_error err = {0};
@@ -127,35 +129,45 @@ int main(void)
             fprintf(stderr, "bench_bind: warm: %s\n", err.message);
             return 1;
         }
-    double *pts = model_points(NPTS, 1);
+    size_t npts = argc > 1 ? strtoul(argv[1], NULL, 10) : NPTS;
+    if (npts < 1) npts = NPTS;
+    size_t nref = npts < NREF ? npts : NREF;
+    const char *only_tris = argc > 2 ? argv[2] : "100,500,2000";
+    int only_m = argc > 3 ? (strcmp(argv[3], "green") == 0 ? 1 : strcmp(argv[3], "mvc") == 0 ? 0 : -1)
+                          : -1;
+    double *pts = model_points(npts, 1);
     if (!pts) return 1;
     printf("model: %d points (1%% outside the cage); reference: cb_bind_cpu, 1 thread, fp64,\n"
            "timed on the first %d points and compared as throughput (pairs = points x faces)\n\n",
-           NPTS, NREF);
+           (int)npts, (int)nref);
     printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %7s %6s\n", "method", "tris", "verts",
            "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "to host", "% peak");
     const int shapes[3][2] = {{10, 6}, {25, 11}, {50, 21}};
     for (int c = 0; c < 3; c++) {
+        char tag[16];
+        snprintf(tag, sizeof tag, "%d", 2 * shapes[c][0] * (shapes[c][1] - 1));
+        if (!strstr(only_tris, tag)) continue;
         cb_mesh cage;
         if (uv_star(&cage, shapes[c][0], shapes[c][1], 7 + (unsigned)c)) return 1;
         for (int mth = 0; mth < 2; mth++) {
+            if (only_m >= 0 && mth != only_m) continue;
             cb_bind_options o = {0};
             o.method = mth ? CB_METHOD_GREEN : CB_METHOD_MVC;
             cb_weights w = {0};
             double t0 = cb_cl_now();
-            if (cb_bind_cpu(&cage, pts, NREF, &o, &w, &err) != CB_OK) return 1;
+            if (cb_bind_cpu(&cage, pts, nref, &o, &w, &err) != CB_OK) return 1;
             double tref = cb_cl_now() - t0;
             cb_weights_free(&w);
-            double ref_rate = (double)NREF * (double)cage.ntris / tref;
+            double ref_rate = (double)nref * (double)cage.ntris / tref;
             for (int p = 0; p < 1 + has64; p++) {
                 t0 = cb_cl_now();
-                if (cb_bind_cl(e, &cage, pts, NPTS, &o, (cb_precision)p, &w, &err) != CB_OK) {
+                if (cb_bind_cl(e, &cage, pts, npts, &o, (cb_precision)p, &w, &err) != CB_OK) {
                     fprintf(stderr, "bench_bind: %s\n", err.message);
                     return 1;
                 }
                 double t = cb_cl_now() - t0;
                 cb_weights_free(&w);
-                double rate = (double)NPTS * (double)cage.ntris / t;
+                double rate = (double)npts * (double)cage.ntris / t;
                 double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
                 printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %7s %5.0f%%\n",
                        p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, tref,

@@ -88,27 +88,33 @@ int main(void)
     size_t frames[2] = {1, 64};
     for (int fi = 0; fi < 2; fi++) {
         size_t nf = frames[fi];
-        for (int eng = 0; eng < 1 + 1 + has64; eng++) {
+        for (int eng = 0; eng < 5; eng++) {
+            if (eng && eng % 2 == 0 && !has64) continue;
             double best = 1e30;
             for (int rep = 0; rep < 2; rep++) {
                 double t0 = cb_cl_now();
+                cb_precision pr = (cb_precision)((eng - 1) % 2);
                 cb_result r = eng == 0 ? cb_deform(&w, &cage, def, nf, NULL, NULL, out, &err)
-                                       : cb_deform_cl(e, &w, &cage, def, nf, NULL, NULL,
-                                                      (cb_precision)(eng - 1), out, &err);
+                              : eng <= 2 ? cb_deform_cl(e, &w, &cage, def, nf, NULL, NULL, pr, out,
+                                                        &err)
+                                         : cb_cl_deform_select(e, &w, &cage, def, nf, NULL, NULL,
+                                                               pr, 1, out, &err);
                 if (r != CB_OK) {
                     fprintf(stderr, "bench_deform: %s\n", err.message);
                     return 1;
                 }
                 best = fmin(best, cb_cl_now() - t0);
             }
-            size_t rs = eng == 1 ? 4 : 8;
-            printf("%-12s %6zu | %9.3f %9.1f %11.2f\n",
-                   eng == 0 ? "cpu openblas" : eng == 1 ? "opencl fp32" : "opencl fp64", nf, best,
+            static const char *const names[] = {"cpu openblas", "opencl fp32", "opencl fp64",
+                                                "kernel fp32", "kernel fp64"};
+            size_t rs = eng == 0 || eng % 2 == 0 ? 8 : 4;
+            printf("%-12s %6zu | %9.3f %9.1f %11.2f\n", names[eng], nf, best,
                    (double)nf / best, (double)NPTS * NV * (double)rs / best * 1e-9);
         }
     }
-    printf("\nDevice calls include converting and transposing W (N x C doubles) on the\n"
-           "host every call, which dominates single frames.\n");
+    printf("\nOn a CPU device cb_deform_cl delegates to OpenBLAS (measured faster: the\n"
+           "device kernel converts and transposes W every call); 'kernel' rows force\n"
+           "the device kernel that GPUs use.\n");
     free(def);
     free(out);
     cb_weights_free(&w);

@@ -4,99 +4,119 @@
  * m = sum_k theta_k X_k / |X_k| (times 1/2), X_k = e_{k+1} x e_{k+2} taken
  * as e_{k+1} x (v_{k+2} - v_{k+1}) so it stays accurate near an edge,
  * theta_k = 2 asin(|u_{k+1} - u_{k+2}| / 2), and the unnormalized weights are
- * w_k = m . X_k / (2 det), det = N . e_0. The three asin are the only
- * transcendental calls, so the explicit vectors map onto SIMD.
+ * w_k = m . X_k / (2 det), det = N . e_0.
  *
- * Output: each work-item writes one contiguous block of (nv + 1) x VW values
- * (cache- and TLB-friendly accumulation): nv rows of unnormalized weights
- * (the host normalizes), then one row of flags. A flagged point is recomputed by
- * the host in fp64 with the reference: within tol_d of a vertex, within
- * eps_on of a triangle's plane inside it (the surface), or seeing a triangle
- * as a sliver, |det| < tau_flag d0 d1 d2, where this form cancels. Slivers
- * thinner than tau_drop add nothing (their true contribution is of that
- * order, JSW's |s| ~ 0 case). */
+ * Sharing: 1/|e| depends on a vertex and X, theta / |X| on an edge, so each
+ * is computed once per point and kept in the work-item's scratch (the host
+ * orders the work: tm[8 t + 3] has bit k set where corner k is the vertex's
+ * first use, tm[8 t + 4 + k] = slot << 2 | flip << 1 | first for the edge
+ * opposite corner k; an edge's slot is reused once its triangles are done, so
+ * the live edges stay few and in cache). This leaves 1.5 asin per triangle
+ * (one per edge) and one division, and the explicit vectors map onto SIMD.
+ *
+ * Scratch rows (VW values each): nv weights, nv inverse distances, the
+ * flags, then 4 per edge slot (tm[8 nt] slots) (X, theta / |X|). At the end each point's row is
+ * normalized and written row-major (OUTT, ncols = nv per point) into out,
+ * with flag[i] = 1 for a point the host recomputes in fp64 with the
+ * reference: within tol_d of a vertex, within eps_on of a triangle's plane
+ * inside it (the surface), seeing a triangle as a sliver
+ * (|det| < tau_flag d0 d1 d2, where this form cancels), or with a zero or
+ * non-finite sum. tf[8 t] = { N (3), |N|, |g_0|, |g_1|, |g_2|, 0 }. */
 
-__kernel void cb_mvc(__global const REAL *cv, __global const uint *tris, uint nt,
-                     uint nv, __global const REAL *px, __global const REAL *py,
-                     __global const REAL *pz, REAL tol_d, REAL eps_on,
-                     REAL tau_flag, REAL tau_drop, __global REAL *w)
+__kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, uint nt,
+                            uint nv, __global const REAL *tf, __global const REAL *px,
+                            __global const REAL *py, __global const REAL *pz, REAL tol_d,
+                            REAL eps_on, REAL tau_flag, uint cnt, CB_SCR REAL *scr,
+                            __global OUTT *out, __global int *flag)
 {
     size_t g = get_global_id(0);
-    /* This work-item's rows: a contiguous block (nv + 1) x VW. */
-    __global REAL *wb = w + g * ((size_t)nv + 1) * VW;
+    CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 4 * (size_t)tm[8 * nt]);
+    CB_SCR REAL *rb = wb + (size_t)nv * VW, *fb = rb + (size_t)nv * VW, *eb = fb + VW;
     const REALV x = VLOADV(g, px), y = VLOADV(g, py), z = VLOADV(g, pz);
     for (uint v = 0; v < nv; v++) VSTOREV((REALV)0, v, wb);
     MASKV bad = (MASKV)0;
     const REALV one = (REALV)1, zero = (REALV)0;
 
     for (uint t = 0; t < nt; t++) {
-        uint i0 = tris[3 * t], i1 = tris[3 * t + 1], i2 = tris[3 * t + 2];
-        const REAL v0x = cv[3 * i0], v0y = cv[3 * i0 + 1], v0z = cv[3 * i0 + 2];
-        const REAL v1x = cv[3 * i1], v1y = cv[3 * i1 + 1], v1z = cv[3 * i1 + 2];
-        const REAL v2x = cv[3 * i2], v2y = cv[3 * i2 + 1], v2z = cv[3 * i2 + 2];
-        /* g_k = v_{k+2} - v_{k+1}; N = (v1 - v0) x (v2 - v0). */
-        const REAL g0x = v2x - v1x, g0y = v2y - v1y, g0z = v2z - v1z;
-        const REAL g1x = v0x - v2x, g1y = v0y - v2y, g1z = v0z - v2z;
-        const REAL g2x = v1x - v0x, g2y = v1y - v0y, g2z = v1z - v0z;
-        const REAL nx = g2y * (-g1z) - g2z * (-g1y);
-        const REAL ny = g2z * (-g1x) - g2x * (-g1z);
-        const REAL nz = g2x * (-g1y) - g2y * (-g1x);
-        const REAL nl = sqrt(nx * nx + ny * ny + nz * nz);
-
-        REALV ax = v0x - x, ay = v0y - y, az = v0z - z;
-        REALV bx = v1x - x, by = v1y - y, bz = v1z - z;
-        REALV cx = v2x - x, cy = v2y - y, cz = v2z - z;
-        REALV d0 = sqrt(ax * ax + ay * ay + az * az);
-        REALV d1 = sqrt(bx * bx + by * by + bz * bz);
-        REALV d2 = sqrt(cx * cx + cy * cy + cz * cz);
-        MASKV near = (d0 < tol_d) | (d1 < tol_d) | (d2 < tol_d);
-
-        /* X_0 = e1 x g0, X_1 = e2 x g1, X_2 = e0 x g2. */
-        REALV x0x = by * g0z - bz * g0y, x0y = bz * g0x - bx * g0z, x0z = bx * g0y - by * g0x;
-        REALV x1x = cy * g1z - cz * g1y, x1y = cz * g1x - cx * g1z, x1z = cx * g1y - cy * g1x;
-        REALV x2x = ay * g2z - az * g2y, x2y = az * g2x - ax * g2z, x2z = ax * g2y - ay * g2x;
-        REALV det = nx * ax + ny * ay + nz * az;
+        __global const uint *m8 = tm + 8 * (size_t)t;
+        __global const REAL *f = tf + 8 * (size_t)t;
+        const uint iv[3] = {m8[0], m8[1], m8[2]};
+        const uint first = m8[3];
+        REALV ex[3], ey[3], ez[3], r[3];
+        for (int k = 0; k < 3; k++) {
+            ex[k] = cv[3 * iv[k]] - x;
+            ey[k] = cv[3 * iv[k] + 1] - y;
+            ez[k] = cv[3 * iv[k] + 2] - z;
+            if (first & (1u << k)) {
+                REALV d = sqrt(ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k]);
+                bad |= d < tol_d;
+                r[k] = one / d;
+                VSTOREV(r[k], iv[k], rb);
+            } else {
+                r[k] = VLOADV(iv[k], rb);
+            }
+        }
+        const REAL nx = f[0], ny = f[1], nz = f[2];
+        REALV det = nx * ex[0] + ny * ey[0] + nz * ez[0];
         REALV adet = fabs(det);
-        /* On the triangle: in its plane and inside all three edges. */
-        REALV b0 = nx * x0x + ny * x0y + nz * x0z;
-        REALV b1 = nx * x1x + ny * x1y + nz * x1z;
-        REALV b2 = nx * x2x + ny * x2y + nz * x2z;
-        REALV slack = (REALV)(eps_on * nl);
-        MASKV on = (adet <= eps_on * nl) & (b0 >= -slack * sqrt(g0x * g0x + g0y * g0y + g0z * g0z)) &
-                   (b1 >= -slack * sqrt(g1x * g1x + g1y * g1y + g1z * g1z)) &
-                   (b2 >= -slack * sqrt(g2x * g2x + g2y * g2y + g2z * g2z));
-        REALV vol = d0 * d1 * d2;
-        MASKV thin = adet < tau_flag * vol;
-        bad |= near | on | thin;
-        MASKV skip = near | on | (adet <= tau_drop * vol);
 
-        REALV r0 = one / select(d0, one, near), r1 = one / select(d1, one, near),
-              r2 = one / select(d2, one, near);
-        REALV u0x = ax * r0, u0y = ay * r0, u0z = az * r0;
-        REALV u1x = bx * r1, u1y = by * r1, u1z = bz * r1;
-        REALV u2x = cx * r2, u2y = cy * r2, u2z = cz * r2;
-        REALV qx = u1x - u2x, qy = u1y - u2y, qz = u1z - u2z;
-        REALV th0 = (REAL)2 * asin(min((REAL)0.5 * sqrt(qx * qx + qy * qy + qz * qz), one));
-        qx = u2x - u0x; qy = u2y - u0y; qz = u2z - u0z;
-        REALV th1 = (REAL)2 * asin(min((REAL)0.5 * sqrt(qx * qx + qy * qy + qz * qz), one));
-        qx = u0x - u1x; qy = u0y - u1y; qz = u0z - u1z;
-        REALV th2 = (REAL)2 * asin(min((REAL)0.5 * sqrt(qx * qx + qy * qy + qz * qz), one));
-        REALV l0 = sqrt(x0x * x0x + x0y * x0y + x0z * x0z);
-        REALV l1 = sqrt(x1x * x1x + x1y * x1y + x1z * x1z);
-        REALV l2 = sqrt(x2x * x2x + x2y * x2y + x2z * x2z);
-        th0 = select(th0 / l0, zero, l0 <= zero);
-        th1 = select(th1 / l1, zero, l1 <= zero);
-        th2 = select(th2 / l2, zero, l2 <= zero);
-        REALV mx = th0 * x0x + th1 * x1x + th2 * x2x;
-        REALV my = th0 * x0y + th1 * x1y + th2 * x2y;
-        REALV mz = th0 * x0z + th1 * x1z + th2 * x2z;
-        REALV inv = (REAL)0.5 / select(det, one, skip);
-        REALV w0 = select((mx * x0x + my * x0y + mz * x0z) * inv, zero, skip);
-        REALV w1 = select((mx * x1x + my * x1y + mz * x1z) * inv, zero, skip);
-        REALV w2 = select((mx * x2x + my * x2y + mz * x2z) * inv, zero, skip);
-        VSTOREV(VLOADV(i0, wb) + w0, i0, wb);
-        VSTOREV(VLOADV(i1, wb) + w1, i1, wb);
-        VSTOREV(VLOADV(i2, wb) + w2, i2, wb);
+        REALV Xx[3], Xy[3], Xz[3], q[3];
+        for (int k = 0; k < 3; k++) {
+            const uint code = m8[4 + k];
+            CB_SCR REAL *es = eb + (size_t)(code >> 2) * 4 * VW;
+            if (code & 1u) {
+                const int a = (k + 1) % 3, b = (k + 2) % 3;
+                const REAL gx = cv[3 * iv[b]] - cv[3 * iv[a]];
+                const REAL gy = cv[3 * iv[b] + 1] - cv[3 * iv[a] + 1];
+                const REAL gz = cv[3 * iv[b] + 2] - cv[3 * iv[a] + 2];
+                REALV cx = ey[a] * gz - ez[a] * gy, cy = ez[a] * gx - ex[a] * gz,
+                      cz = ex[a] * gy - ey[a] * gx;
+                REALV qx = ex[a] * r[a] - ex[b] * r[b], qy = ey[a] * r[a] - ey[b] * r[b],
+                      qz = ez[a] * r[a] - ez[b] * r[b];
+                REALV th = (REAL)2 * asin(min((REAL)0.5 * sqrt(qx * qx + qy * qy + qz * qz), one));
+                REALV l = sqrt(cx * cx + cy * cy + cz * cz);
+                REALV qq = select(th / l, zero, l <= zero);
+                VSTOREV(cx, 0, es); VSTOREV(cy, 1, es); VSTOREV(cz, 2, es); VSTOREV(qq, 3, es);
+                Xx[k] = cx; Xy[k] = cy; Xz[k] = cz; q[k] = qq;
+            } else {
+                Xx[k] = VLOADV(0, es); Xy[k] = VLOADV(1, es); Xz[k] = VLOADV(2, es);
+                q[k] = VLOADV(3, es);
+            }
+            if (code & 2u) { Xx[k] = -Xx[k]; Xy[k] = -Xy[k]; Xz[k] = -Xz[k]; }
+        }
+        /* On the triangle: in its plane and inside all three edges (rare:
+         * tested only when some lane is near the plane). */
+        const REAL slack = eps_on * f[3];
+        MASKV inplane = adet <= slack;
+        MASKV skip = det == zero;
+        if (any(inplane)) {
+            MASKV on = inplane;
+            for (int k = 0; k < 3; k++)
+                on &= nx * Xx[k] + ny * Xy[k] + nz * Xz[k] >= -slack * f[4 + k];
+            bad |= on;
+            skip |= on;
+        }
+        if (tau_flag > (REAL)0) bad |= adet * (r[0] * r[1] * r[2]) < tau_flag;
+
+        REALV mx = q[0] * Xx[0] + q[1] * Xx[1] + q[2] * Xx[2];
+        REALV my = q[0] * Xy[0] + q[1] * Xy[1] + q[2] * Xy[2];
+        REALV mz = q[0] * Xz[0] + q[1] * Xz[1] + q[2] * Xz[2];
+        REALV inv = select((REAL)0.5 / select(det, one, skip), zero, skip);
+        for (int k = 0; k < 3; k++)
+            VSTOREV(VLOADV(iv[k], wb) + (mx * Xx[k] + my * Xy[k] + mz * Xz[k]) * inv, iv[k], wb);
     }
-    VSTOREV(select(zero, one, bad), nv, wb);
+
+    /* Normalize and write this work-item's points row-major. */
+    VSTOREV(select(zero, one, bad), 0, fb);
+    for (uint l = 0; l < VW; l++) {
+        size_t i = g * VW + l;
+        if (i >= cnt) break;
+        OUTT s = 0;
+        for (uint v = 0; v < nv; v++) s += (OUTT)wb[v * VW + l];
+        int fl = fb[l] != (REAL)0 || !(s != 0) || !isfinite(s);
+        OUTT rs = fl ? (OUTT)0 : (OUTT)1 / s;
+        __global OUTT *o = out + i * nv;
+        for (uint v = 0; v < nv; v++) o[v] = (OUTT)wb[v * VW + l] * rs;
+        flag[i] = fl;
+    }
 }

@@ -1,10 +1,14 @@
 /* Binding on an OpenCL device: MVC (Ju et al. 2005) and Green coordinates
- * (Lipman et al. 2008) for chunks of points, transposed into the row-major
- * double layout of cb_weights. The kernels handle the regular case only;
- * every point they flag (near a cage vertex, edge or face, with thresholds
- * that depend on the precision) and every Green point outside the cage goes
- * through the fp64 reference, cb_bind_cpu, so the special cases have one
- * implementation. */
+ * (Lipman et al. 2008) for chunks of points. The kernels write the final
+ * row-major double rows of cb_weights themselves (normalized for MVC), into
+ * a CL_MEM_USE_HOST_PTR buffer over out->w, so on a CPU device nothing is
+ * copied or transposed by the host (that took 40-50% of each chunk). They
+ * handle the regular case only; every point they flag (near a cage vertex,
+ * edge or face, with thresholds that depend on the precision) goes through
+ * the fp64 reference, cb_bind_cpu, so the special cases have one
+ * implementation. Green points outside the cage keep the device's raw
+ * coordinates and get Lipman's extension across the nearest face on the
+ * host, exactly as lib/bind_cpu.c does. */
 #include "cl_internal.h"
 
 #include <math.h>
@@ -20,6 +24,9 @@
  * a ~0.3 s compile whenever the chunk size changed. Chunk sizes are powers
  * of two times the granularity for the same reason. */
 #define LOCAL_SIZE 16
+/* Largest chunk for the local-scratch kernels (whose memory does not grow
+ * with the chunk). */
+#define MAX_CHUNK_PTS ((size_t)1 << 16)
 
 /* Kernel thresholds (see kernels/mvc.cl and kernels/green.cl), in the order
  * of the kernels' REAL arguments. fp64 flags only what is genuinely near the
@@ -41,40 +48,12 @@ static int pick_thresholds(cb_precision p, int green, double diag, double tol, d
      * fp32 keeps them (its error stays ~5e-7 x diag). None are dropped:
      * dropping even at 1e-4 cost 3e-4 x diag. */
     t[2] = p == CB_PREC_FP64 ? 1e-6 : 0.0;
-    t[3] = 0.0;
-    return 4;
+    return 3;
 }
 
 static size_t round_up(size_t x, size_t g)
 {
     return (x + g - 1) / g * g;
-}
-
-/* Copies chunk points [0, cnt) from the kernels' blocked layout (per block
- * of vw points, rows x vw values) into dst (row-major, ncols per row). */
-static void transpose_chunk(const void *buf, int fp64, size_t vw, size_t rows, size_t cnt,
-                            size_t ncols, double *dst)
-{
-    for (size_t i0 = 0; i0 < cnt; i0 += vw) {
-        size_t n = cnt - i0 < vw ? cnt - i0 : vw;
-        size_t base = i0 * rows;
-        double *d = dst + i0 * ncols;
-        if (fp64) {
-            const double *src = (const double *)buf + base;
-            for (size_t v = 0; v < ncols; v++)
-                for (size_t l = 0; l < n; l++) d[l * ncols + v] = src[v * vw + l];
-        } else {
-            const float *src = (const float *)buf + base;
-            for (size_t v = 0; v < ncols; v++)
-                for (size_t l = 0; l < n; l++) d[l * ncols + v] = (double)src[v * vw + l];
-        }
-    }
-}
-
-static double aux_value(const void *buf, int fp64, size_t vw, size_t rows, size_t row, size_t i)
-{
-    size_t at = (i / vw) * rows * vw + row * vw + i % vw;
-    return fp64 ? ((const double *)buf)[at] : (double)((const float *)buf)[at];
 }
 
 /* Recomputes listed rows with the fp64 reference, in blocks so that a
@@ -124,17 +103,155 @@ static cb_result check_cage(const cb_mesh *cage, cb_error *err)
     return CB_OK;
 }
 
+/* One triangle-edge use, for sorting the uses of each edge together. */
+typedef struct edge_use { uint32_t lo, hi, t, k; } edge_use;
+
+static int cmp_use(const void *pa, const void *pb)
+{
+    const edge_use *a = pa, *b = pb;
+    if (a->lo != b->lo) return a->lo < b->lo ? -1 : 1;
+    if (a->hi != b->hi) return a->hi < b->hi ? -1 : 1;
+    if (a->t != b->t) return a->t < b->t ? -1 : 1;
+    return a->k < b->k ? -1 : a->k > b->k;
+}
+
+/* The bind kernels' schedule (kernels/mvc.cl, green.cl): per triangle its vertices, a
+ * bit per corner that is the vertex's first use, and per edge (opposite
+ * corner k, from v_{k+1} to v_{k+2}) slot << 2 | flip << 1 | first. An
+ * edge's data lives in a slot from its first use to its last; slots are
+ * recycled after that, so tm[8 nt] (the slot count) stays near the size of
+ * the front of the triangle order, not the edge count. */
+static cb_result bind_schedule(const cb_mesh *cage, cl_uint *tm, cb_error *err)
+{
+    const size_t nt = cage->ntris, nu = 3 * nt;
+    cb_result rc = CB_OK;
+    edge_use *u = cb_alloc_array(nu, sizeof *u);
+    uint32_t *last = cb_alloc_array(nu, sizeof *last);   /* per use: last triangle of its edge */
+    uint32_t *group = cb_alloc_array(nu, sizeof *group); /* per use (t, k): first use index */
+    uint32_t *slot = cb_alloc_array(nu, sizeof *slot);   /* per group head: its slot */
+    uint32_t *freel = cb_alloc_array(nu, sizeof *freel);
+    unsigned char *seen = calloc(cage->nverts, 1);
+    if (!u || !last || !group || !slot || !freel || !seen) {
+        rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
+        goto cleanup;
+    }
+    for (size_t t = 0; t < nt; t++)
+        for (uint32_t k = 0; k < 3; k++) {
+            uint32_t a = cage->tris[3 * t + (k + 1) % 3], b = cage->tris[3 * t + (k + 2) % 3];
+            edge_use *e = &u[3 * t + k];
+            e->lo = a < b ? a : b;
+            e->hi = a < b ? b : a;
+            e->t = (uint32_t)t;
+            e->k = k;
+        }
+    qsort(u, nu, sizeof *u, cmp_use);
+    /* group[] maps every use to its edge's first use; last[] to its last
+     * triangle. */
+    for (size_t i = 0; i < nu;) {
+        size_t j = i;
+        while (j < nu && u[j].lo == u[i].lo && u[j].hi == u[i].hi) j++;
+        uint32_t head = 3 * u[i].t + u[i].k;
+        for (size_t q = i; q < j; q++) {
+            group[3 * u[q].t + u[q].k] = head;
+            last[3 * u[q].t + u[q].k] = u[j - 1].t;
+        }
+        i = j;
+    }
+    size_t nfree = 0, nslots = 0;
+    for (size_t t = 0; t < nt; t++) {
+        cl_uint *m = tm + 8 * t, first = 0;
+        for (int k = 0; k < 3; k++) {
+            uint32_t v = cage->tris[3 * t + k];
+            m[k] = v;
+            if (!seen[v]) first |= 1u << k;
+            seen[v] = 1;
+        }
+        m[3] = first;
+        for (uint32_t k = 0; k < 3; k++) {
+            uint32_t use = 3 * (uint32_t)t + k, head = group[use];
+            cl_uint code;
+            if (head == use) {
+                slot[head] = nfree ? freel[--nfree] : (uint32_t)nslots++;
+                code = (cl_uint)slot[head] << 2 | 1u;
+            } else {
+                /* Flipped when this triangle runs the edge the other way. */
+                uint32_t ht = head / 3, hk = head % 3;
+                uint32_t a0 = cage->tris[3 * ht + (hk + 1) % 3];
+                uint32_t a = cage->tris[3 * t + (k + 1) % 3];
+                code = (cl_uint)slot[head] << 2 | (a != a0 ? 2u : 0u);
+            }
+            m[4 + k] = code;
+        }
+        m[7] = 0;
+        /* Free the slots of edges whose last triangle this is. */
+        for (uint32_t k = 0; k < 3; k++) {
+            uint32_t use = 3 * (uint32_t)t + k;
+            if (last[use] == t && (size_t)group[use] / 3 <= t) {
+                int dup = 0; /* an edge used twice by this triangle frees once */
+                for (uint32_t k2 = 0; k2 < k; k2++)
+                    dup |= group[3 * (uint32_t)t + k2] == group[use];
+                if (!dup) freel[nfree++] = slot[group[use]];
+            }
+        }
+    }
+    tm[8 * nt] = (cl_uint)nslots;
+cleanup:
+    free(u);
+    free(last);
+    free(group);
+    free(slot);
+    free(freel);
+    free(seen);
+    return rc;
+}
+
+/* Lipman et al.'s (2008, section 4.1) exterior extension, as lib/bind_cpu.c:
+ * p = sum_k alpha_k v_k + beta n_t for the face t nearest to p; alpha goes
+ * to phi of t's vertices, beta to psi_t. Points within tol of the surface
+ * take the extension alone. */
+static void green_extend(const cb_mesh *cage, const double *normals, const double p[3],
+                         double tol, double *row)
+{
+    size_t t = 0, nv = cage->nverts;
+    double dist = cb_surface_closest(cage->verts, cage->tris, cage->ntris, p, &t, NULL);
+    if (dist <= tol) memset(row, 0, (nv + cage->ntris) * sizeof *row);
+    const uint32_t *f = cage->tris + 3 * t;
+    const double *v[3] = {cage->verts + 3 * (size_t)f[0], cage->verts + 3 * (size_t)f[1],
+                          cage->verts + 3 * (size_t)f[2]};
+    double u[3], w[3], N[3];
+    for (int c = 0; c < 3; c++) u[c] = v[1][c] - v[0][c], w[c] = v[2][c] - v[0][c];
+    N[0] = u[1] * w[2] - u[2] * w[1];
+    N[1] = u[2] * w[0] - u[0] * w[2];
+    N[2] = u[0] * w[1] - u[1] * w[0];
+    double n2 = N[0] * N[0] + N[1] * N[1] + N[2] * N[2];
+    for (int k = 0; k < 3; k++) {
+        const double *a = v[(k + 1) % 3], *b = v[(k + 2) % 3];
+        double ea[3], g[3], x[3];
+        for (int c = 0; c < 3; c++) ea[c] = a[c] - p[c], g[c] = b[c] - a[c];
+        x[0] = ea[1] * g[2] - ea[2] * g[1];
+        x[1] = ea[2] * g[0] - ea[0] * g[2];
+        x[2] = ea[0] * g[1] - ea[1] * g[0];
+        row[f[k]] += n2 > 0 ? (x[0] * N[0] + x[1] * N[1] + x[2] * N[2]) / n2 : 1.0 / 3.0;
+    }
+    const double *n = normals + 3 * t;
+    row[nv + t] += n[0] * (p[0] - v[0][0]) + n[1] * (p[1] - v[0][1]) + n[2] * (p[2] - v[0][2]);
+}
+
 cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
                      const cb_bind_options *opt, cb_precision prec, cb_weights *out,
                      cb_error *err)
 {
     cb_result rc = CB_OK;
     cl_int st;
-    cl_mem dcv = NULL, dtri = NULL, dfd = NULL, dpx = NULL, dpy = NULL, dpz = NULL, dw = NULL;
-    void *stage_pts = NULL, *host_cage = NULL, *host_fd = NULL;
-    size_t *flagged = NULL;
-    size_t nflag = 0;
+    cl_mem dcv = NULL, dtri = NULL, dfd = NULL, dpx = NULL, dpy = NULL, dpz = NULL;
+    cl_mem dscr = NULL, dflag = NULL, dout = NULL;
+    void *stage_pts = NULL, *host_cage = NULL, *host_fd = NULL, *host_out = NULL;
+    cl_uint *ht = NULL;
+    size_t *flagged = NULL, *outside = NULL;
+    double *normals = NULL;
+    size_t nflag = 0, nout = 0;
     void *mapped = NULL;
+    cl_mem mapped_obj = NULL;
 
     if (out) memset(out, 0, sizeof *out);
     if (!e || !opt || !out || (npts && !pts))
@@ -154,10 +271,10 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
     if (rc != CB_OK) return rc;
 
     const int green = opt->method == CB_METHOD_GREEN;
-    const int fp64 = prec == CB_PREC_FP64;
-    const size_t rs = fp64 ? sizeof(double) : sizeof(float);
+    const int fp64 = prec == CB_PREC_FP64, out64 = e->info.fp64;
+    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = out64 ? 8 : 4;
     const size_t nv = cage->nverts, nt = cage->ntris;
-    const size_t ncols = nv + (green ? nt : 0), rows = ncols + (green ? 2 : 1);
+    const size_t ncols = nv + (green ? nt : 0);
     const char *stage = green ? "green" : "mvc";
     rc = cb_weights_alloc(out, opt->method, npts, nv, green ? nt : 0);
     if (rc != CB_OK) {
@@ -177,10 +294,14 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
 
     /* Cage data in device precision, centred on the cage's box so that
      * fp32 keeps its digits for the differences v - p. */
+    const size_t nfd = green ? 16 : 8;
     host_cage = cb_alloc_array(3 * nv, rs);
-    host_fd = green ? cb_alloc_array(16 * nt, rs) : NULL;
+    host_fd = cb_alloc_array(nfd * nt, rs);
+    ht = cb_alloc_array(8 * nt + 1, sizeof *ht);
     flagged = cb_alloc_array(npts, sizeof *flagged);
-    if (!host_cage || (green && !host_fd) || !flagged) {
+    outside = green ? cb_alloc_array(npts, sizeof *outside) : NULL;
+    normals = green ? cb_alloc_array(3 * nt, sizeof *normals) : NULL;
+    if (!host_cage || !host_fd || !ht || !flagged || (green && (!outside || !normals))) {
         rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
         goto cleanup;
     }
@@ -189,10 +310,13 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
         if (fp64) ((double *)host_cage)[i] = x;
         else ((float *)host_cage)[i] = (float)x;
     }
-    if (green) {
+    if (green) cb_face_normals(cage->verts, cage->tris, nt, normals);
+    rc = bind_schedule(cage, ht, err);
+    if (rc != CB_OK) goto cleanup;
+    {
         const double *V = cage->verts;
         for (size_t t = 0; t < nt; t++) {
-            double f[16];
+            double f[16] = {0};
             const double *v[3];
             for (int k = 0; k < 3; k++) v[k] = V + 3 * (size_t)cage->tris[3 * t + k];
             double a[3], b[3], n[3];
@@ -209,27 +333,45 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
                              t);
                 goto cleanup;
             }
-            for (int k = 0; k < 3; k++) f[k] = n[k] / nn;
-            f[3] = 0.5 * nn;
+            if (green) {
+                for (int k = 0; k < 3; k++) f[k] = n[k] / nn;
+                f[3] = 0.5 * nn;
+            } else {
+                /* { N, |N|, |g_0|, |g_1|, |g_2| }, g_k = v_{k+2} - v_{k+1} */
+                for (int k = 0; k < 3; k++) f[k] = n[k];
+                f[3] = nn;
+            }
             for (int k = 0; k < 3; k++) {
                 const double *p1 = v[(k + 1) % 3], *p2 = v[(k + 2) % 3];
                 double d[3] = {p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]};
+                double dl = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                if (!green) {
+                    f[4 + k] = dl;
+                    continue;
+                }
                 f[4 + 3 * k] = f[1] * d[2] - f[2] * d[1];
                 f[5 + 3 * k] = f[2] * d[0] - f[0] * d[2];
                 f[6 + 3 * k] = f[0] * d[1] - f[1] * d[0];
-                f[13 + k] = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                f[13 + k] = dl;
             }
-            for (int k = 0; k < 16; k++) {
-                if (fp64) ((double *)host_fd)[16 * t + k] = f[k];
-                else ((float *)host_fd)[16 * t + k] = (float)f[k];
+            for (size_t k = 0; k < nfd; k++) {
+                if (fp64) ((double *)host_fd)[nfd * t + k] = f[k];
+                else ((float *)host_fd)[nfd * t + k] = (float)f[k];
             }
         }
     }
 
-    const size_t gran = (size_t)cp->vw * LOCAL_SIZE;
-    size_t max_m = CHUNK_BYTES / (rows * rs);
-    if (e->info.max_alloc && max_m > e->info.max_alloc / (rows * rs))
-        max_m = (size_t)(e->info.max_alloc / (rows * rs));
+    /* Scratch rows per VW points (kernels/mvc.cl, green.cl); local memory
+     * with one work-item per group where it fits (CPU devices), else a
+     * global buffer of rows x chunk. */
+    const size_t srows = 2 * nv + 1 + (green ? nt + 5 * (size_t)ht[8 * nt] : 4 * (size_t)ht[8 * nt]);
+    const size_t sbytes = srows * cp->vw * rs;
+    const int local_scr = !e->info.is_gpu && sbytes <= e->local_mem;
+    const size_t lsz_fixed = local_scr ? 1 : LOCAL_SIZE;
+    const size_t gran = (size_t)cp->vw * lsz_fixed;
+    size_t max_m = local_scr ? MAX_CHUNK_PTS : CHUNK_BYTES / (srows * rs);
+    if (e->info.max_alloc && max_m > e->info.max_alloc / (ncols * os))
+        max_m = (size_t)(e->info.max_alloc / (ncols * os));
     max_m = max_m / gran * gran;
     if (max_m < gran) max_m = gran;
     if (max_m > round_up(npts, gran)) max_m = round_up(npts, gran);
@@ -239,42 +381,39 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
     const cl_mem_flags ro = CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR;
     dcv = clCreateBuffer(e->ctx, ro, 3 * nv * rs, host_cage, &st);
     CB_CL_ST(st, "clCreateBuffer");
-    cl_uint *ht = cb_alloc_array(3 * nt, sizeof *ht);
-    if (!ht) {
-        rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
-        goto cleanup;
-    }
-    for (size_t i = 0; i < 3 * nt; i++) ht[i] = cage->tris[i];
-    dtri = clCreateBuffer(e->ctx, ro, 3 * nt * sizeof *ht, ht, &st);
-    free(ht);
+    dtri = clCreateBuffer(e->ctx, ro, (8 * nt + 1) * sizeof *ht, ht, &st);
     CB_CL_ST(st, "clCreateBuffer");
-    if (green) {
-        dfd = clCreateBuffer(e->ctx, ro, 16 * nt * rs, host_fd, &st);
-        CB_CL_ST(st, "clCreateBuffer");
-    }
+    dfd = clCreateBuffer(e->ctx, ro, nfd * nt * rs, host_fd, &st);
+    CB_CL_ST(st, "clCreateBuffer");
     dpx = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, max_m * rs, NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
     dpy = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, max_m * rs, NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
     dpz = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, max_m * rs, NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
-    dw = clCreateBuffer(e->ctx, CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, rows * max_m * rs,
-                        NULL, &st);
+    dflag = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY | CL_MEM_ALLOC_HOST_PTR,
+                           max_m * sizeof(cl_int), NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
+    if (!local_scr) {
+        dscr = clCreateBuffer(e->ctx, CL_MEM_READ_WRITE, srows * max_m * rs, NULL, &st);
+        CB_CL_ST(st, "clCreateBuffer");
+    }
     stage_pts = cb_alloc_array(3 * max_m, rs);
-    if (!stage_pts) {
+    host_out = out64 ? NULL : cb_alloc_array(max_m * ncols, os);
+    if (!stage_pts || (!out64 && !host_out)) {
         rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
         goto cleanup;
     }
 
-    cl_kernel k = cp->k[green ? CB_K_GREEN : CB_K_MVC];
+    cl_kernel k = cp->k[green ? (local_scr ? CB_K_GREEN : CB_K_GREEN_G)
+                              : (local_scr ? CB_K_MVC : CB_K_MVC_G)];
     cl_uint unt = (cl_uint)nt, unv = (cl_uint)nv;
     int a = 0;
     CB_CL(clSetKernelArg(k, a++, sizeof dcv, &dcv));
     CB_CL(clSetKernelArg(k, a++, sizeof dtri, &dtri));
     CB_CL(clSetKernelArg(k, a++, sizeof unt, &unt));
     CB_CL(clSetKernelArg(k, a++, sizeof unv, &unv));
-    if (green) CB_CL(clSetKernelArg(k, a++, sizeof dfd, &dfd));
+    CB_CL(clSetKernelArg(k, a++, sizeof dfd, &dfd));
     CB_CL(clSetKernelArg(k, a++, sizeof dpx, &dpx));
     CB_CL(clSetKernelArg(k, a++, sizeof dpy, &dpy));
     CB_CL(clSetKernelArg(k, a++, sizeof dpz, &dpz));
@@ -286,7 +425,11 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
             CB_CL(clSetKernelArg(k, a++, sizeof f, &f));
         }
     }
-    CB_CL(clSetKernelArg(k, a++, sizeof dw, &dw));
+    const int a_cnt = a++, a_out = a + 1;
+    if (local_scr) CB_CL(clSetKernelArg(k, a++, sbytes * lsz_fixed, NULL));
+    else CB_CL(clSetKernelArg(k, a++, sizeof dscr, &dscr));
+    a++; /* out: per chunk */
+    CB_CL(clSetKernelArg(k, a++, sizeof dflag, &dflag));
 
     size_t done = 0, reported = 0;
     while (done < npts) {
@@ -306,32 +449,40 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
                                    (char *)stage_pts + mm * rs, 0, NULL, NULL));
         CB_CL(clEnqueueWriteBuffer(e->queue, dpz, CL_FALSE, 0, mm * rs,
                                    (char *)stage_pts + 2 * mm * rs, 0, NULL, NULL));
-        size_t gsz = mm / cp->vw, lsz = LOCAL_SIZE;
+        /* The kernel writes the chunk's rows in place: out->w itself on a
+         * device with doubles (zero-copy on CPU devices), else a float
+         * staging area converted below. */
+        double *dst = out->w + done * ncols;
+        dout = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR, cnt * ncols * os,
+                              out64 ? (void *)dst : host_out, &st);
+        CB_CL_ST(st, "clCreateBuffer");
+        cl_uint ucnt = (cl_uint)cnt;
+        CB_CL(clSetKernelArg(k, a_cnt, sizeof ucnt, &ucnt));
+        CB_CL(clSetKernelArg(k, a_out, sizeof dout, &dout));
+        size_t gsz = mm / cp->vw, lsz = lsz_fixed;
         CB_CL(clEnqueueNDRangeKernel(e->queue, k, 1, NULL, &gsz, &lsz, 0, NULL, NULL));
-        mapped = clEnqueueMapBuffer(e->queue, dw, CL_TRUE, CL_MAP_READ, 0, rows * mm * rs, 0,
+        mapped = clEnqueueMapBuffer(e->queue, dout, CL_TRUE, CL_MAP_READ, 0, cnt * ncols * os, 0,
                                     NULL, NULL, &st);
         CB_CL_ST(st, "clEnqueueMapBuffer");
-        double *dst = out->w + done * ncols;
-        transpose_chunk(mapped, fp64, cp->vw, rows, cnt, ncols, dst);
-        for (size_t i = 0; i < cnt; i++) {
-            double *row = dst + i * ncols;
-            int bad = aux_value(mapped, fp64, cp->vw, rows, green ? ncols + 1 : ncols, i) != 0;
-            if (green && !bad) bad = fabs(aux_value(mapped, fp64, cp->vw, rows, ncols, i)) < 0.5;
-            double s = 0, all = 0;
-            if (!bad) {
-                for (size_t v = 0; v < nv; v++) s += row[v];
-                for (size_t v = nv; v < ncols; v++) all += row[v];
-                bad = !isfinite(s) || !isfinite(all) || (!green && s == 0);
-            }
-            if (bad) {
-                flagged[nflag++] = done + i;
-            } else if (!green) {
-                double r = 1.0 / s;
-                for (size_t v = 0; v < nv; v++) row[v] *= r;
-            }
-        }
-        CB_CL(clEnqueueUnmapMemObject(e->queue, dw, mapped, 0, NULL, NULL));
+        mapped_obj = dout;
+        if (!out64)
+            for (size_t i = 0; i < cnt * ncols; i++) dst[i] = (double)((const float *)mapped)[i];
+        CB_CL(clEnqueueUnmapMemObject(e->queue, dout, mapped, 0, NULL, NULL));
         mapped = NULL;
+        mapped = clEnqueueMapBuffer(e->queue, dflag, CL_TRUE, CL_MAP_READ, 0, cnt * sizeof(cl_int),
+                                    0, NULL, NULL, &st);
+        CB_CL_ST(st, "clEnqueueMapBuffer");
+        mapped_obj = dflag;
+        const cl_int *fl = mapped;
+        for (size_t i = 0; i < cnt; i++) {
+            if (fl[i] == 1) flagged[nflag++] = done + i;
+            else if (fl[i] == 2) outside[nout++] = done + i;
+        }
+        CB_CL(clEnqueueUnmapMemObject(e->queue, dflag, mapped, 0, NULL, NULL));
+        mapped = NULL;
+        CB_CL(clFinish(e->queue));
+        clReleaseMemObject(dout);
+        dout = NULL;
         done += cnt;
         double dt = cb_cl_now() - t0;
         if (!opt->chunk && done < npts && dt > 0) {
@@ -349,21 +500,27 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
             goto cleanup;
         }
     }
-    CB_CL(clFinish(e->queue));
+    for (size_t i = 0; i < nout; i++)
+        green_extend(cage, normals, pts + 3 * outside[i], tol, out->w + outside[i] * ncols);
     if (nflag) rc = fallback(cage, pts, flagged, nflag, opt, &reported, npts, stage, out, err);
 
 cleanup:
     if (mapped) {
-        clEnqueueUnmapMemObject(e->queue, dw, mapped, 0, NULL, NULL);
+        clEnqueueUnmapMemObject(e->queue, mapped_obj, mapped, 0, NULL, NULL);
         clFinish(e->queue);
     }
-    cl_mem bufs[] = {dcv, dtri, dfd, dpx, dpy, dpz, dw};
+    if (rc != CB_OK) clFinish(e->queue);
+    cl_mem bufs[] = {dcv, dtri, dfd, dpx, dpy, dpz, dscr, dflag, dout};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; i++)
         if (bufs[i]) clReleaseMemObject(bufs[i]);
     free(stage_pts);
     free(host_cage);
     free(host_fd);
+    free(host_out);
+    free(ht);
     free(flagged);
+    free(outside);
+    free(normals);
     if (rc != CB_OK) {
         cb_weights_free(out);
         memset(out, 0, sizeof *out);

@@ -76,6 +76,15 @@ cb_result cb_deform_cl(cb_cl_engine *e, const cb_weights *w, const cb_mesh *rest
                        const cb_deform_options *opt, cb_precision prec, double *out,
                        cb_error *err)
 {
+    return cb_cl_deform_select(e, w, rest_cage, deformed, nframes, rest_pts, opt, prec,
+                               e ? e->info.is_gpu : 1, out, err);
+}
+
+cb_result cb_cl_deform_select(cb_cl_engine *e, const cb_weights *w, const cb_mesh *rest_cage,
+                              const double *deformed, size_t nframes, const double *rest_pts,
+                              const cb_deform_options *opt, cb_precision prec, int use_kernel,
+                              double *out, cb_error *err)
+{
     cb_result rc;
     cl_int st;
     cl_mem dw = NULL, dx = NULL, dout = NULL;
@@ -99,6 +108,13 @@ cb_result cb_deform_cl(cb_cl_engine *e, const cb_weights *w, const cb_mesh *rest
             return cb_fail(err, CB_ERR_NONFINITE, "", 0, -1,
                            "deform: frame %zu, cage vertex %zu has a non-finite coordinate",
                            i / c3, (i % c3) / 3);
+    /* CPU devices: W already sits in host memory as row-major doubles, and
+     * OpenBLAS's dgemm (cb_deform) on it beat this kernel, whose every call
+     * converts and transposes W (bench_deform, 2-core PoCL: 1 frame 8.5 vs
+     * 2.7 fps, 64 frames 109 vs 63 fps). fp64 results also meet the fp32
+     * contract. The device kernel is kept for GPUs, where W's transfer is
+     * the cost either way. */
+    if (!use_kernel) return cb_deform(w, rest_cage, deformed, nframes, rest_pts, opt, out, err);
     cb_cl_program *cp;
     rc = cb_cl_program_get(e, prec, &cp, err);
     if (rc != CB_OK) return rc;

@@ -45,7 +45,10 @@ const char *cb_cl_status_name(cl_int st);
 /* Length of the function name in a call's text ("clFoo(a, b)" -> 5). */
 int cb_cl_name_len(const char *call_text);
 
-enum { CB_K_MVC, CB_K_GREEN, CB_K_DEFORM, CB_K_FMA, CB_K_COPY, CB_K_COUNT };
+/* CB_K_MVC / CB_K_GREEN keep their scratch in local memory, the _G
+ * variants in a global buffer (see compose_source in cl_runtime.c). */
+enum { CB_K_MVC, CB_K_GREEN, CB_K_DEFORM, CB_K_FMA, CB_K_COPY, CB_K_MVC_G, CB_K_GREEN_G,
+       CB_K_COUNT };
 
 typedef struct cb_cl_program {
     cl_program prog;
@@ -63,11 +66,20 @@ struct cb_cl_engine {
     char cache_dir[1024];
     char kernel_dir[1024];   /* "" = embedded sources */
     int is_pocl;
+    cl_ulong local_mem;      /* CL_DEVICE_LOCAL_MEM_SIZE */
 };
 
 /* Builds (or loads from cache) the program of precision p. */
 cb_result cb_cl_program_get(cb_cl_engine *e, cb_precision p,
                             cb_cl_program **out, cb_error *err);
+
+/* cb_deform_cl with the engine's choice made explicit: use_kernel = 0
+ * delegates to cb_deform (OpenBLAS; what CPU devices do), 1 runs the device
+ * kernel (what GPUs do; tests run it on any device). */
+cb_result cb_cl_deform_select(cb_cl_engine *e, const cb_weights *w, const cb_mesh *rest_cage,
+                              const double *deformed, size_t nframes, const double *rest_pts,
+                              const cb_deform_options *opt, cb_precision prec, int use_kernel,
+                              double *out, cb_error *err);
 
 /* Kernel names, for benches and tests that time the raw kernels. */
 extern const char *const cb_cl_kernel_names[CB_K_COUNT];

@@ -14,7 +14,8 @@
 
 const char *const cb_cl_kernel_names[CB_K_COUNT] = {
     [CB_K_MVC] = "cb_mvc", [CB_K_GREEN] = "cb_green", [CB_K_DEFORM] = "cb_deform",
-    [CB_K_FMA] = "cb_fma_peak", [CB_K_COPY] = "cb_copy",
+    [CB_K_FMA] = "cb_fma_peak", [CB_K_COPY] = "cb_copy", [CB_K_MVC_G] = "cb_mvc_g",
+    [CB_K_GREEN_G] = "cb_green_g",
 };
 
 double cb_cl_now(void)
@@ -260,6 +261,7 @@ cb_result cb_cl_engine_create(const cb_cl_options *opt, cb_cl_engine **out, cb_e
     e->device = refs[idx].dev;
     e->is_pocl = contains_nocase(e->info.platform, "portable computing language") ||
                  contains_nocase(e->info.platform, "pocl");
+    clGetDeviceInfo(e->device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof e->local_mem, &e->local_mem, NULL);
     e->ctx = clCreateContext(NULL, 1, &e->device, NULL, NULL, &st);
     CB_CL_ST(st, "clCreateContext");
     e->queue = clCreateCommandQueue(e->ctx, e->device, 0, &st);
@@ -303,12 +305,16 @@ static cb_result compose_source(const cb_cl_engine *e, cb_precision p, unsigned 
     if (!s) return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "out of memory for kernel source");
     const char *real = p == CB_PREC_FP64 ? "double" : "float";
     const char *mask = p == CB_PREC_FP64 ? "long" : "int";
+    /* Bind results are written as double wherever the device has it, so the
+     * host copies nothing (cb_weights holds doubles). */
+    const int out64 = e->info.fp64;
     len = (size_t)snprintf(s, cap,
                            "%s#define CB_FP64 %d\n#define REAL %s\n#define REALV %s%u\n"
                            "#define MASKV %s%u\n#define VW %u\n#define VLOADV vload%u\n"
-                           "#define VSTOREV vstore%u\n",
-                           p == CB_PREC_FP64 ? "#pragma OPENCL EXTENSION cl_khr_fp64 : enable\n" : "",
-                           p == CB_PREC_FP64, real, real, vw, mask, vw, vw, vw, vw);
+                           "#define VSTOREV vstore%u\n#define OUTT %s\n",
+                           out64 ? "#pragma OPENCL EXTENSION cl_khr_fp64 : enable\n" : "",
+                           p == CB_PREC_FP64, real, real, vw, mask, vw, vw, vw, vw,
+                           out64 ? "double" : "float");
     for (const cb_embedded_kernel *k = cb_embedded_kernels; k->name; k++) {
         const char *text = k->text;
         size_t tl;
@@ -321,21 +327,35 @@ static cb_result compose_source(const cb_cl_engine *e, cb_precision p, unsigned 
         } else {
             tl = strlen(text);
         }
-        size_t need = len + tl + strlen(k->name) + 32;
-        if (need > cap) {
-            cap = 2 * need;
-            char *ns = realloc(s, cap);
-            if (!ns) {
-                rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "out of memory for kernel source");
-                goto cleanup;
+        /* The bind kernels keep per-point scratch: in local memory (one
+         * work-item per group; on CPUs that is a per-thread, cache-resident
+         * buffer) and, as the _g variant, in a global buffer for cages whose
+         * scratch exceeds the device's local memory. */
+        int twice = strcmp(k->name, "mvc.cl") == 0 || strcmp(k->name, "green.cl") == 0;
+        for (int var = 0; var < 1 + twice; var++) {
+            size_t need = len + tl + strlen(k->name) + 400;
+            if (need > cap) {
+                cap = 2 * need;
+                char *ns = realloc(s, cap);
+                if (!ns) {
+                    rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "out of memory for kernel source");
+                    goto cleanup;
+                }
+                s = ns;
             }
-            s = ns;
+            if (twice)
+                len += (size_t)snprintf(
+                    s + len, cap - len,
+                    "#undef CB_SCR\n#undef CB_KN\n#undef CB_SCR_OFFSET\n"
+                    "#define CB_SCR %s\n#define CB_KN(n) n%s\n"
+                    "#define CB_SCR_OFFSET(rows) ((size_t)get_%s_id(0) * (rows) * VW)\n",
+                    var ? "__global" : "__local", var ? "##_g" : "", var ? "global" : "local");
+            len += (size_t)snprintf(s + len, cap - len, "#line 1 \"%s\"\n", k->name);
+            memcpy(s + len, text, tl);
+            len += tl;
+            s[len++] = '\n';
+            s[len] = '\0';
         }
-        len += (size_t)snprintf(s + len, cap - len, "#line 1 \"%s\"\n", k->name);
-        memcpy(s + len, text, tl);
-        len += tl;
-        s[len++] = '\n';
-        s[len] = '\0';
         free(file);
         file = NULL;
     }

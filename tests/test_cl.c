@@ -226,19 +226,25 @@ static void deform_compare(cb_method method, int displacement)
     double scale = 0;
     for (size_t i = 0; i < nf * n * 3; i++) scale = fmax(scale, fabs(ref[i]));
     const double tol[2] = {1e-6, 1e-12};
-    for (int p = 0; p < 2; p++) {
+    /* Both the engine's choice (OpenBLAS on CPU devices) and the device
+     * kernel (what GPUs use), on whatever device this is. */
+    for (int run = 0; run < 4; run++) {
+        int p = run % 2, kernel = run / 2;
         cb_error err = {0};
         memset(dev, 0, nf * n * 3 * sizeof *dev);
-        assert_int_equal(cb_deform_cl(engine, &w, &cage, def, nf, pts, &dopt, (cb_precision)p,
-                                      dev, &err),
+        assert_int_equal(kernel ? cb_cl_deform_select(engine, &w, &cage, def, nf, pts, &dopt,
+                                                      (cb_precision)p, 1, dev, &err)
+                                : cb_deform_cl(engine, &w, &cage, def, nf, pts, &dopt,
+                                               (cb_precision)p, dev, &err),
                          CB_OK);
         double worst = 0;
         for (size_t i = 0; i < nf * n * 3; i++) {
             double d = fabs(dev[i] - ref[i]);
             if (!(d <= worst)) worst = d;
         }
-        printf("  deform %s%s %s: max rel diff %.3g\n", cb_method_name(method),
-               displacement ? " (displacement)" : "", p ? "fp64" : "fp32", worst / scale);
+        printf("  deform %s%s %s%s: max rel diff %.3g\n", cb_method_name(method),
+               displacement ? " (displacement)" : "", p ? "fp64" : "fp32",
+               kernel ? " kernel" : "", worst / scale);
         assert_true(worst <= tol[p] * scale);
     }
     free(def);
