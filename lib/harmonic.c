@@ -10,7 +10,8 @@
  * cell-centred geometric multigrid on the masked grid — red-black
  * Gauss-Seidel smoothing, averaged residual restriction, trilinear
  * prolongation (orders 1 + 2 > 2, Trottenberg et al., "Multigrid", §2.9),
- * coarse cells unknown when all their children are. Conjugate gradients and plain
+ * coarse cells unknown when most (6 of 8) of their children are; the big
+ * levels' steps run on all cores (threads over index ranges). Conjugate gradients and plain
  * Jacobi (the thesis's method) stay selectable for comparison. */
 #include "harmonic_internal.h"
 
@@ -20,6 +21,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <pthread.h>
+#include <unistd.h>
 
 enum { CELL_EXTERIOR = 0, CELL_BOUNDARY = 1, CELL_INTERIOR = 2, CELL_UNSEEN = 3 };
 #define MARGIN 2
@@ -391,10 +394,13 @@ static cb_result build_fine(const grid *g, cb_hm_problem *p, cb_error *err)
     return CB_OK;
 }
 
-/* Coarse level: a cell is unknown when all 8 children are. Letting a cell
- * with any unknown child in makes the coarse problem less constrained than
- * the fine one near the boundary and the V-cycle diverged (measured); the
- * smaller coarse domain leaves the boundary layer to the smoother. */
+/* Coarse level: a cell is unknown when at least COARSE_MIN_CHILDREN of its
+ * 8 children are. Measured on the star cages (V(2,2), tolerance 1e-6):
+ * any child (1) made the V-cycle diverge; 4 took 9-10 cycles, 8 (only
+ * cells wholly inside) 11-13, because the coarse grid then leaves a boundary
+ * layer to the smoother alone; 6 takes 6-8 cycles at 32 and 64. */
+#define COARSE_MIN_CHILDREN 6
+
 static cb_result build_coarse(cb_hm_problem *p, int li, cb_error *err)
 {
     cb_hm_level *f = &p->lev[li - 1], *l = &p->lev[li];
@@ -408,7 +414,7 @@ static cb_result build_coarse(cb_hm_problem *p, int li, cb_error *err)
                z = ci / ((size_t)f->nx * (size_t)f->ny);
         unk[x / 2 + (size_t)l->nx * (y / 2 + (size_t)l->ny * (z / 2))]++;
     }
-    for (size_t i = 0; i < ncells; i++) unk[i] = unk[i] == 8;
+    for (size_t i = 0; i < ncells; i++) unk[i] = unk[i] >= COARSE_MIN_CHILDREN;
     cb_result rc = level_number(l, unk, 0, err);
     free(unk);
     if (rc != CB_OK) return rc;
@@ -479,10 +485,80 @@ static cb_result alloc_values(cb_hm_problem *p, cb_error *err)
 #define HOT
 #endif
 
+#define MAX_THREADS 16
+
 typedef struct cpu_ctx {
     cb_hm_problem *p;
-    float *u2;  /* Jacobi's second array (level-0 slots) */
+    float *u2;      /* Jacobi's second array (level-0 slots) */
+    int nthreads;   /* worker threads for the big levels (1: serial) */
+    float *scratch; /* nthreads * cp floats (residual rows) */
 } cpu_ctx;
+
+/* One step over an index range [a, b) by thread t; partial results go to
+ * that thread's slots (no sharing), the caller combines them. */
+typedef struct par_job {
+    const cpu_ctx *c;
+    int level, colour, want_max;
+    double sum[MAX_THREADS];
+    float max[MAX_THREADS];
+} par_job;
+
+typedef void (*par_fn)(par_job *j, size_t a, size_t b, int t);
+
+typedef struct par_arg {
+    par_fn fn;
+    par_job *job;
+    size_t a, b;
+    int t;
+} par_arg;
+
+static void *par_entry(void *arg)
+{
+    par_arg *pa = arg;
+    pa->fn(pa->job, pa->a, pa->b, pa->t);
+    return NULL;
+}
+
+/* Runs fn over [0, n) split in equal ranges over the context's threads;
+ * small ranges (coarse levels) run on the calling thread, where starting
+ * threads would cost more than it saves. A thread that cannot be started
+ * is done by the caller, so the result never depends on thread count
+ * beyond the order of the partial sums. */
+static void par_for(const cpu_ctx *c, par_job *j, par_fn fn, size_t n)
+{
+    int nt = c->nthreads;
+    if ((double)n * (double)c->p->cp < 262144.0 || nt < 2) nt = 1;
+    if ((size_t)nt > n) nt = n ? (int)n : 1;
+    pthread_t th[MAX_THREADS];
+    par_arg pa[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
+    for (int t = 0; t < nt; t++) {
+        pa[t].fn = fn, pa[t].job = j, pa[t].t = t;
+        pa[t].a = n * (size_t)t / (size_t)nt, pa[t].b = n * (size_t)(t + 1) / (size_t)nt;
+        j->sum[t] = 0, j->max[t] = 0;
+    }
+    for (int t = 1; t < nt; t++) started[t] = pthread_create(&th[t], NULL, par_entry, &pa[t]) == 0;
+    fn(j, pa[0].a, pa[0].b, 0);
+    for (int t = 1; t < nt; t++) {
+        if (started[t]) pthread_join(th[t], NULL);
+        else fn(j, pa[t].a, pa[t].b, t);
+    }
+    for (int t = nt; t < MAX_THREADS; t++) j->sum[t] = 0, j->max[t] = 0;
+}
+
+static double job_sum(const par_job *j)
+{
+    double s = 0;
+    for (int t = 0; t < MAX_THREADS; t++) s += j->sum[t];
+    return s;
+}
+
+static float job_max(const par_job *j)
+{
+    float m = 0;
+    for (int t = 0; t < MAX_THREADS; t++) m = m > j->max[t] ? m : j->max[t];
+    return m;
+}
 
 static inline void smooth_one(const cb_hm_level *l, size_t cp, size_t i, float *mx)
 {
@@ -514,18 +590,25 @@ static inline void smooth_one(const cb_hm_level *l, size_t cp, size_t i, float *
     }
 }
 
-HOT static cb_result cpu_smooth(void *ctx, int level, int colour, float *maxc, cb_error *err)
+HOT static void smooth_range(par_job *j, size_t a, size_t b, int t)
+{
+    const cb_hm_level *l = &j->c->p->lev[j->level];
+    const size_t off = j->colour ? l->nred : 0;
+    float mx[CB_HM_LANES] = {0};
+    for (size_t i = off + a; i < off + b; i++) smooth_one(l, j->c->p->cp, i, j->want_max ? mx : NULL);
+    float m = 0;
+    for (int k = 0; k < CB_HM_LANES; k++) m = m > mx[k] ? m : mx[k];
+    j->max[t] = m;
+}
+
+static cb_result cpu_smooth(void *ctx, int level, int colour, float *maxc, cb_error *err)
 {
     cpu_ctx *c = ctx;
     const cb_hm_level *l = &c->p->lev[level];
-    size_t a = colour ? l->nred : 0, b = colour ? l->nunk : l->nred;
-    float mx[CB_HM_LANES] = {0};
-    for (size_t i = a; i < b; i++) smooth_one(l, c->p->cp, i, maxc ? mx : NULL);
-    if (maxc) {
-        float m = 0;
-        for (int j = 0; j < CB_HM_LANES; j++) m = m > mx[j] ? m : mx[j];
-        *maxc = m;
-    }
+    par_job j;
+    j.c = c, j.level = level, j.colour = colour, j.want_max = maxc != NULL;
+    par_for(c, &j, smooth_range, colour ? l->nunk - l->nred : l->nred);
+    if (maxc) *maxc = job_max(&j);
     return CB_OK;
 }
 
@@ -542,20 +625,17 @@ static inline void residual_one(const cb_hm_level *l, size_t cp, size_t i, float
                (l->f ? l->f[i * cp + k] : 0.0f);
 }
 
-HOT static cb_result cpu_restrict(void *ctx, int level, cb_error *err)
+HOT static void restrict_range(par_job *j, size_t a, size_t b, int t)
 {
-    cpu_ctx *c = ctx;
-    const size_t cp = c->p->cp;
-    const cb_hm_level *f = &c->p->lev[level];
-    cb_hm_level *l = &c->p->lev[level + 1];
-    float *r = cb_alloc_array(cp, sizeof *r);
-    if (!r) return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "harmonic: out of memory");
-    memset(l->u, 0, l->nslots * cp * sizeof(float));
-    for (size_t i = 0; i < l->nunk; i++) {
+    const size_t cp = j->c->p->cp;
+    const cb_hm_level *f = &j->c->p->lev[j->level];
+    const cb_hm_level *l = &j->c->p->lev[j->level + 1];
+    float *r = j->c->scratch + (size_t)t * cp;
+    for (size_t i = a; i < b; i++) {
         float *fi = l->f + i * cp;
         memset(fi, 0, cp * sizeof(float));
-        for (int b = 0; b < 8; b++) {
-            int32_t ch = l->child[8 * i + (size_t)b];
+        for (int q = 0; q < 8; q++) {
+            int32_t ch = l->child[8 * i + (size_t)q];
             if (ch < 0) continue;
             residual_one(f, cp, (size_t)ch, r);
             for (size_t k = 0; k < cp; k++) fi[k] += r[k];
@@ -563,57 +643,78 @@ HOT static cb_result cpu_restrict(void *ctx, int level, cb_error *err)
         /* (2h)^2 / h^2 times the average of 8 children */
         for (size_t k = 0; k < cp; k++) fi[k] *= 0.5f;
     }
-    free(r);
+}
+
+static cb_result cpu_restrict(void *ctx, int level, cb_error *err)
+{
+    cpu_ctx *c = ctx;
+    cb_hm_level *l = &c->p->lev[level + 1];
+    memset(l->u, 0, l->nslots * c->p->cp * sizeof(float));
+    par_job j;
+    j.c = c, j.level = level;
+    par_for(c, &j, restrict_range, l->nunk);
     return CB_OK;
 }
 
-HOT static cb_result cpu_prolong(void *ctx, int level, cb_error *err)
+HOT static void prolong_range(par_job *j, size_t a, size_t b, int t)
 {
-    cpu_ctx *c = ctx;
-    const size_t cp = c->p->cp;
-    cb_hm_level *f = &c->p->lev[level];
-    const cb_hm_level *l = &c->p->lev[level + 1];
-    for (size_t i = 0; i < f->nunk; i++) {
+    const size_t cp = j->c->p->cp;
+    cb_hm_level *f = &j->c->p->lev[j->level];
+    const cb_hm_level *l = &j->c->p->lev[j->level + 1];
+    for (size_t i = a; i < b; i++) {
         float *ui = f->u + i * cp;
-        for (int b = 0; b < 8; b++) {
-            int32_t s = f->pro[8 * i + (size_t)b];
+        for (int q = 0; q < 8; q++) {
+            int32_t s = f->pro[8 * i + (size_t)q];
             if ((size_t)s == l->zero_slot) continue;
-            const float w = cb_hm_pro_weight[b], *e = l->u + (size_t)s * cp;
+            const float w = cb_hm_pro_weight[q], *e = l->u + (size_t)s * cp;
             for (size_t k = 0; k < cp; k++) ui[k] += w * e[k];
         }
     }
+}
+
+static cb_result cpu_prolong(void *ctx, int level, cb_error *err)
+{
+    cpu_ctx *c = ctx;
+    par_job j;
+    j.c = c, j.level = level;
+    par_for(c, &j, prolong_range, c->p->lev[level].nunk);
     return CB_OK;
 }
 
-HOT static cb_result cpu_norm2(void *ctx, double *r2, cb_error *err)
+HOT static void norm2_range(par_job *j, size_t a, size_t b, int t)
 {
-    cpu_ctx *c = ctx;
-    const size_t cp = c->p->cp;
-    const cb_hm_level *l = &c->p->lev[0];
-    float *r = cb_alloc_array(cp, sizeof *r);
-    if (!r) return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "harmonic: out of memory");
+    const size_t cp = j->c->p->cp;
+    const cb_hm_level *l = &j->c->p->lev[0];
+    float *r = j->c->scratch + (size_t)t * cp;
     double s = 0;
-    for (size_t i = 0; i < l->nunk; i++) {
+    for (size_t i = a; i < b; i++) {
         residual_one(l, cp, i, r);
         double si = 0;
         for (size_t k = 0; k < cp; k++) si += (double)r[k] * r[k];
         s += si;
     }
-    free(r);
-    *r2 = s;
+    j->sum[t] = s;
+}
+
+static cb_result cpu_norm2(void *ctx, double *r2, cb_error *err)
+{
+    cpu_ctx *c = ctx;
+    par_job j;
+    j.c = c;
+    par_for(c, &j, norm2_range, c->p->lev[0].nunk);
+    *r2 = job_sum(&j);
     return CB_OK;
 }
 
-HOT static cb_result cpu_jacobi(void *ctx, double *r2, float *maxc, cb_error *err)
+HOT static void jacobi_range(par_job *j, size_t a, size_t b, int t)
 {
-    cpu_ctx *c = ctx;
-    const size_t cp = c->p->cp;
-    cb_hm_level *l = &c->p->lev[0];
+    const size_t cp = j->c->p->cp;
+    const cb_hm_level *l = &j->c->p->lev[0];
     const float *u = l->u;
-    float *un = c->u2;
+    float *un = j->c->u2;
     double s = 0;
     float mx = 0;
-    for (size_t i = 0; i < l->nunk; i++) {
+    for (size_t i = a; i < b; i++) {
         const int32_t *nb = l->nb + 6 * i;
         const float *n0 = u + (size_t)nb[0] * cp, *n1 = u + (size_t)nb[1] * cp,
                     *n2 = u + (size_t)nb[2] * cp, *n3 = u + (size_t)nb[3] * cp,
@@ -622,27 +723,39 @@ HOT static cb_result cpu_jacobi(void *ctx, double *r2, float *maxc, cb_error *er
         float *o = un + i * cp;
         for (size_t k0 = 0; k0 < cp; k0 += CB_HM_LANES) {
             float m[CB_HM_LANES], d2[CB_HM_LANES];
-            for (int j = 0; j < CB_HM_LANES; j++) {
-                size_t k = k0 + (size_t)j;
+            for (int q = 0; q < CB_HM_LANES; q++) {
+                size_t k = k0 + (size_t)q;
                 float v = (((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k])) * (1.0f / 6.0f);
                 float d = v - ui[k];
                 o[k] = v;
-                m[j] = fabsf(d);
-                d2[j] = d * d;
+                m[q] = fabsf(d);
+                d2[q] = d * d;
             }
             double sd = 0;
-            for (int j = 0; j < CB_HM_LANES; j++) {
-                mx = mx > m[j] ? mx : m[j];
-                sd += d2[j];
+            for (int q = 0; q < CB_HM_LANES; q++) {
+                mx = mx > m[q] ? mx : m[q];
+                sd += d2[q];
             }
             s += sd;
         }
     }
+    j->sum[t] = s;
+    j->max[t] = mx;
+}
+
+static cb_result cpu_jacobi(void *ctx, double *r2, float *maxc, cb_error *err)
+{
+    cpu_ctx *c = ctx;
+    cb_hm_level *l = &c->p->lev[0];
+    par_job j;
+    j.c = c;
+    par_for(c, &j, jacobi_range, l->nunk);
     /* swap arrays; the fixed slots are identical in both */
+    float *un = c->u2;
     c->u2 = l->u;
     l->u = un;
-    *r2 = 36.0 * s; /* residual of the old iterate = 6 (new - old) */
-    *maxc = mx;
+    *r2 = 36.0 * job_sum(&j); /* residual of the old iterate = 6 (new - old) */
+    *maxc = job_max(&j);
     return CB_OK;
 }
 
@@ -1130,7 +1243,9 @@ cb_result cb_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
     cb_harmonic_report rloc;
     grid g;
     cb_hm_problem p;
-    cpu_ctx cc = {&p, NULL};
+    cpu_ctx cc;
+    memset(&cc, 0, sizeof cc);
+    cc.p = &p;
     void *clctx = NULL;
     memset(&g, 0, sizeof g);
     memset(&p, 0, sizeof p);
@@ -1154,6 +1269,9 @@ cb_result cb_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
     if (!(o.tolerance > 0 && o.tolerance < 1))
         return cb_fail(err, CB_ERR_INVALID, "", 0, -1,
                        "harmonic: tolerance %g out of range (0, 1)", o.tolerance);
+    if (o.threads < 0 || o.threads > 1024)
+        return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "harmonic: threads %d out of range 0..1024",
+                       o.threads);
     if ((unsigned)o.solver > CB_SOLVER_JACOBI || o.max_iterations < 0)
         return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "harmonic: unknown solver %d",
                        (int)o.solver);
@@ -1273,7 +1391,13 @@ cb_result cb_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
     solve_params sp = {o.solver, o.tolerance, o.max_iterations, o.progress, o.progress_user};
     solve_stats st;
     memset(&st, 0, sizeof st);
-    if (o.cl_engine && o.solver != CB_SOLVER_CG) {
+    if (o.cl_engine && o.solver == CB_SOLVER_CG) {
+        rc = cb_fail(err, CB_ERR_UNSUPPORTED, "", 0, -1,
+                     "harmonic: conjugate gradients run on the CPU only; use the multigrid or "
+                     "Jacobi solver on the OpenCL device, or pass no engine");
+        goto cleanup;
+    }
+    if (o.cl_engine) {
         if ((rc = cb_hm_cl_begin(o.cl_engine, &p, o.solver == CB_SOLVER_JACOBI, &clctx, err)) != CB_OK)
             goto cleanup;
         rc = run_solver(&cb_hm_cl_ops, clctx, &p, &sp, &st, err);
@@ -1293,6 +1417,15 @@ cb_result cb_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
             }
             memcpy(cc.u2, p.lev[0].u, p.lev[0].nslots * p.cp * sizeof(float));
         }
+        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+        cc.nthreads = o.threads > 0 ? o.threads : ncpu > 0 ? (int)ncpu : 1;
+        if (cc.nthreads > MAX_THREADS) cc.nthreads = MAX_THREADS;
+        cc.scratch = cb_alloc_array((size_t)cc.nthreads * p.cp, sizeof(float));
+        if (!cc.scratch) {
+            rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "harmonic: out of memory");
+            goto cleanup;
+        }
+        rep->threads = cc.nthreads;
         if ((rc = run_solver(&cpu_ops, &cc, &p, &sp, &st, err)) != CB_OK) goto cleanup;
     }
     rep->iterations = st.iterations;
@@ -1314,6 +1447,7 @@ cb_result cb_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
     rep->t_sample = now_s() - t3;
 cleanup:
     free(cc.u2);
+    free(cc.scratch);
     problem_free(&p);
     free(g.type);
     free(g.dist2);

@@ -8,6 +8,7 @@
 #include <cmocka.h>
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -288,6 +289,85 @@ static void bad_arguments_are_refused_with_clear_errors(void **state)
     cb_mesh_free(&cage);
 }
 
+/* Red-black Gauss-Seidel updates of one colour are independent and the
+ * other steps write disjoint rows, so splitting the CPU solve over threads
+ * changes nothing but the order of the residual-norm sums. */
+static void cpu_threads_give_the_weights_of_one_thread(void **state)
+{
+    cb_mesh cage = {0};
+    assert_int_equal(fx_star_cage(&cage, 1, 3), CB_OK);
+    const size_t n = 100;
+    double *pts = inside_points(&cage, n, 0.02, 5);
+    cb_weights w[2];
+    cb_harmonic_report r[2];
+    cb_error e;
+    for (int t = 0; t < 2; t++) {
+        cb_harmonic_options o = {.resolution = 32, .threads = t ? 3 : 1};
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w[t], &r[t], &e), CB_OK);
+        assert_int_equal(r[t].threads, t ? 3 : 1);
+    }
+    assert_int_equal(r[0].iterations, r[1].iterations);
+    for (size_t i = 0; i < n * w[0].ncols; i++) assert_true(fabs(w[0].w[i] - w[1].w[i]) < 1e-6);
+    for (int t = 0; t < 2; t++) cb_weights_free(&w[t]);
+    cb_harmonic_options bad = {.threads = -1};
+    cb_weights wb;
+    assert_int_equal(cb_bind_harmonic(&cage, pts, n, &bad, &wb, NULL, &e), CB_ERR_INVALID);
+    assert_non_null(strstr(e.message, "threads -1"));
+    assert_null(wb.w);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+/* The device solver runs the same V-cycle (and plain Jacobi) with fp32 grid
+ * values; only the order of float sums differs, so the weights agree far
+ * below the discretization error. Skipped where no OpenCL device exists. */
+static void opencl_solver_agrees_with_the_cpu_solver(void **state)
+{
+    cb_cl_engine *eng = NULL;
+    cb_error e = {0};
+    if (cb_cl_engine_create(NULL, &eng, &e) != CB_OK) {
+        fprintf(stderr, "no OpenCL engine (%s): skipped\n", e.message);
+        skip();
+    }
+    cb_mesh cage = {0};
+    assert_int_equal(fx_star_cage(&cage, 1, 3), CB_OK);
+    const size_t n = 200;
+    double *pts = inside_points(&cage, n, 0.02, 21);
+    for (int s = 0; s < 2; s++) {
+        cb_harmonic_solver sv = s ? CB_SOLVER_JACOBI : CB_SOLVER_MULTIGRID;
+        cb_harmonic_options o = {.resolution = 32, .solver = sv, .linear_boundary = s};
+        cb_weights wc, wd;
+        cb_harmonic_report rc, rd;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &wc, &rc, &e), CB_OK);
+        o.cl_engine = eng;
+        cb_result r = cb_bind_harmonic(&cage, pts, n, &o, &wd, &rd, &e);
+        if (r != CB_OK) fprintf(stderr, "device bind: %s\n", e.message);
+        assert_int_equal(r, CB_OK);
+        assert_int_equal(rc.on_device, 0);
+        assert_int_equal(rd.on_device, 1);
+        assert_true(rd.residual <= 1e-6);
+        assert_int_equal(rd.levels, rc.levels);
+        /* same iteration within one step (float rounding near the stop) */
+        assert_true(abs(rd.iterations - rc.iterations) <= 1);
+        double dmax = 0;
+        for (size_t i = 0; i < n * wc.ncols; i++) dmax = fmax(dmax, fabs(wd.w[i] - wc.w[i]));
+        printf("%s: CPU %d, device %d iterations, max weight difference %.2e\n",
+               s ? "Jacobi" : "multigrid", rc.iterations, rd.iterations, dmax);
+        assert_true(dmax < 1e-4);
+        cb_weights_free(&wc);
+        cb_weights_free(&wd);
+    }
+    /* CG has no device version: refused, not silently run on the CPU */
+    cb_harmonic_options g = {.resolution = 32, .solver = CB_SOLVER_CG, .cl_engine = eng};
+    cb_weights wg;
+    assert_int_equal(cb_bind_harmonic(&cage, pts, n, &g, &wg, NULL, &e), CB_ERR_UNSUPPORTED);
+    assert_non_null(strstr(e.message, "CPU only"));
+    assert_null(wg.w);
+    free(pts);
+    cb_mesh_free(&cage);
+    cb_cl_engine_free(eng);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -299,6 +379,8 @@ int main(void)
         cmocka_unit_test(exact_correction_restores_both_identities),
         cmocka_unit_test(points_outside_the_cage_get_nearest_hat_values),
         cmocka_unit_test(bad_arguments_are_refused_with_clear_errors),
+        cmocka_unit_test(cpu_threads_give_the_weights_of_one_thread),
+        cmocka_unit_test(opencl_solver_agrees_with_the_cpu_solver),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

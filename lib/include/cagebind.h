@@ -455,7 +455,8 @@ cb_result cb_deform_cl(cb_cl_engine *e, const cb_weights *w,
  * cage vertices solved together (grid values fp32, cell-major with the
  * functions contiguous), model points sampled trilinearly. */
 typedef enum cb_harmonic_solver {
-    CB_SOLVER_MULTIGRID = 0, /* V-cycles, red-black Gauss-Seidel smoothing */
+    CB_SOLVER_MULTIGRID = 0, /* V-cycles, red-black Gauss-Seidel smoothing
+                                (CPU threads or OpenCL device) */
     CB_SOLVER_CG,            /* conjugate gradients (Jacobi-preconditioned:
                                 the 7-point diagonal is constant) */
     CB_SOLVER_JACOBI         /* plain Jacobi averaging, as in the thesis */
@@ -470,9 +471,13 @@ typedef struct cb_harmonic_options {
     size_t max_memory;       /* bytes, default 2 GiB; CB_ERR_LIMIT above */
     int exact_correction;    /* nonzero: smallest weighted change restoring
                                 sum w = 1 and sum w v = p (GUIDE §5) */
-    void *cl_engine;         /* cb_cl_engine* to solve on the device: not yet
-                                implemented, CB_ERR_UNSUPPORTED; NULL: CPU */
-    int linear_boundary;     /* nonzero: boundary cells hold the hat values at
+    void *cl_engine;         /* cb_cl_engine*: run the multigrid or Jacobi
+                                solve on that OpenCL device (kernels/harmonic.cl,
+                                fp32 grid values; report on_device = 1); CG has
+                                no device version: CB_ERR_UNSUPPORTED. NULL: CPU.
+                                Classification, boundary values and sampling
+                                stay on the CPU either way. */
+    int linear_boundary;     /* default 0 (hat). Nonzero: boundary cells hold the hat values at
                                 the closest cage point plus the smallest change
                                 (over that triangle's vertex neighbourhood)
                                 that reproduces the cell centre exactly; gives
@@ -482,6 +487,8 @@ typedef struct cb_harmonic_options {
                                 values, weights >= 0 (maximum principle). */
     cb_progress_fn progress; /* stage "harmonic", done/total iterations */
     void *progress_user;
+    int threads;             /* CPU solver threads; 0: all online cores (at
+                                most 16); the device solver ignores it */
 } cb_harmonic_options;
 
 typedef struct cb_harmonic_report {
@@ -506,6 +513,7 @@ typedef struct cb_harmonic_report {
                                 any exact correction */
     double t_classify, t_boundary, t_solve, t_sample; /* seconds */
     int on_device;           /* the solve ran on the OpenCL engine */
+    int threads;             /* CPU solver threads used (0 on the device) */
 } cb_harmonic_report;
 
 /* Harmonic coordinates of npts points (3*npts doubles) in a closed,
