@@ -1,0 +1,1201 @@
+/* REST API v1: the route table and its handlers. Handlers validate, talk to
+ * the store and the job queue, and fill a cbd_reply; the two that compute
+ * (uploads: parse and validate; deform) are flagged CBD_ROUTE_OFFLOAD and
+ * run on the request pool. Conventions: docs/openapi.yaml. */
+#include "cbd.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <jansson.h>
+#include <microhttpd.h>
+#include <openssl/evp.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zstd.h>
+
+#define JSON_TYPE "application/json"
+#define BINDING_BODY_LIMIT 65536
+
+/* ---------------------------------------------------------------- helpers */
+
+static void reply_json(cbd_reply *rp, int status, json_t *o)
+{
+    char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
+    json_decref(o);
+    if (!s) {
+        cbd_reply_problem(rp, NULL, 500, "internal", "out of memory");
+        return;
+    }
+    cbd_reply_body(rp, status, JSON_TYPE, s, strlen(s));
+}
+
+static void reply_text(cbd_reply *rp, int status, const char *ctype, const char *text)
+{
+    char *s = strdup(text);
+    if (!s) {
+        cbd_reply_problem(rp, NULL, 500, "internal", "out of memory");
+        return;
+    }
+    cbd_reply_body(rp, status, ctype, s, strlen(s));
+}
+
+static void reply_not_modified(cbd_reply *rp, const char *etag)
+{
+    cbd_reply_body(rp, 304, "", NULL, 0);
+    cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", etag);
+}
+
+static int valid_id(const char *id)
+{
+    if (strncmp(id, "sha256:", 7) != 0 || strlen(id) != 71)
+        return 0;
+    for (const char *p = id + 7; *p; p++)
+        if (!((*p >= '0' && *p <= '9') || (*p >= 'a' && *p <= 'f')))
+            return 0;
+    return 1;
+}
+
+static const char *format_ctype(cb_format f)
+{
+    switch (f) {
+    case CB_FMT_OBJ: return "model/obj";
+    case CB_FMT_OFF: return "model/x-off";
+    case CB_FMT_PLY: return "application/ply";
+    case CB_FMT_STL: return "model/stl";
+    default: return "application/octet-stream";
+    }
+}
+
+/* The format an upload declares: ?format= wins, then Content-Type. Returns
+ * -1 (and a 422 reply) when ?format= names nothing we read. */
+static int declared_format(cbd_request *rq, cbd_reply *rp, cb_format *fmt)
+{
+    const char *q = cbd_query(rq, "format");
+    *fmt = CB_FMT_AUTO;
+    if (q) {
+        *fmt = cb_format_from_name(q);
+        if (*fmt == CB_FMT_AUTO) {
+            cbd_reply_problem(rp, rq, 422, "unknown-format",
+                              "format=%s is not one of obj, off, ply, stl", q);
+            return -1;
+        }
+        return 0;
+    }
+    if (rq->content_type) {
+        char ct[96];
+        snprintf(ct, sizeof ct, "%s", rq->content_type);
+        char *semi = strchr(ct, ';');
+        if (semi)
+            *semi = 0;
+        *fmt = cb_format_from_name(ct);
+    }
+    return 0;
+}
+
+static json_t *bbox_json(const cb_mesh *m)
+{
+    double lo[3], hi[3];
+    cb_mesh_bbox(m, lo, hi);
+    return json_pack("{s:[f,f,f], s:[f,f,f]}", "min", lo[0], lo[1], lo[2], "max", hi[0], hi[1],
+                     hi[2]);
+}
+
+/* ------------------------------------------------------------ operational */
+
+static void h_livez(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)rq;
+    (void)eng;
+    reply_json(rp, 200, json_pack("{s:s}", "status", "ok"));
+}
+
+static void h_readyz(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    if (!cbd_server_ready(rq->srv)) {
+        cbd_reply_problem(rp, rq, 503, "not-ready", "workers are still warming up");
+        cbd_reply_header(rp, MHD_HTTP_HEADER_RETRY_AFTER, "1");
+        return;
+    }
+    reply_json(rp, 200, json_pack("{s:s}", "status", "ready"));
+}
+
+static void h_metrics(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    char *t = cbd_server_metrics_text(rq->srv);
+    if (!t) {
+        cbd_reply_problem(rp, rq, 500, "internal", "out of memory");
+        return;
+    }
+    cbd_reply_body(rp, 200, "text/plain; version=0.0.4", t, strlen(t));
+}
+
+static void h_openapi(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    const char *doc = cbd_server_openapi(rq->srv);
+    if (!doc) {
+        cbd_reply_problem(rp, rq, 404, "not-found",
+                          "the OpenAPI document was not found at startup (start with --openapi FILE)");
+        return;
+    }
+    reply_text(rp, 200, "application/yaml", doc);
+}
+
+static void h_devices(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    const cbd_config *cfg = cbd_server_config(rq->srv);
+    char *arr = cbd_engine_devices_json(cfg->engine);
+    json_t *devs = arr ? json_loads(arr, 0, NULL) : NULL;
+    free(arr);
+    reply_json(rp, 200, json_pack("{s:o, s:s, s:i, s:s}", "devices", devs ? devs : json_array(),
+                                  "engine", cfg->engine, "workers", cfg->workers, "version",
+                                  CB_VERSION));
+}
+
+/* ---------------------------------------------------------- meshes, cages */
+
+static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
+{
+    const char *table = is_cage ? "cages" : "meshes";
+    const char *kind = is_cage ? "cage" : "mesh";
+    const cbd_config *cfg = cbd_server_config(rq->srv);
+    cbd_store *store = cbd_server_store(rq->srv);
+    void *data = NULL;
+    size_t size = 0;
+    char *summary = NULL, *reptext = NULL;
+    cb_mesh m;
+    cb_error err;
+    cb_format fmt;
+    memset(&m, 0, sizeof m);
+    memset(&err, 0, sizeof err);
+    if (declared_format(rq, rp, &fmt))
+        return;
+    if (rq->body_size == 0) {
+        cbd_reply_problem(rp, rq, 400, "empty-body",
+                          "the request body is empty: send the %s file (OBJ, OFF, PLY or STL) as the body",
+                          kind);
+        return;
+    }
+    int have = cbd_store_object_get(store, table, rq->body_id, &summary, NULL);
+    if (have == 1) {
+        cbd_reply_body(rp, 200, JSON_TYPE, summary, strlen(summary));
+        cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/%s/%s", table, rq->body_id);
+        cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", rq->body_id);
+        return;
+    }
+    if (have < 0 || cbd_map_file(rq->body_path, &data, &size)) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot read the stored upload");
+        return;
+    }
+    if (fmt == CB_FMT_AUTO)
+        fmt = cb_format_detect(data, size);
+    if (fmt == CB_FMT_AUTO) {
+        cbd_reply_problem(rp, rq, 415, "unsupported-format",
+                          "cannot tell the format of the body (%zu bytes): send Content-Type model/obj, "
+                          "model/x-off, application/ply or model/stl, or ?format=", size);
+        goto cleanup;
+    }
+    char name[32];
+    snprintf(name, sizeof name, "upload.%s", cb_format_name(fmt));
+    cb_read_options ro;
+    memset(&ro, 0, sizeof ro);
+    ro.max_vertices = is_cage ? cfg->max_cage_vertices : cfg->max_vertices;
+    cb_result r = cb_mesh_read_memory(data, size, fmt, name, &ro, &m, &err);
+    if (r != CB_OK) {
+        char msg[900];
+        cb_error_format(&err, msg, sizeof msg);
+        if (r == CB_ERR_LIMIT)
+            cbd_reply_problem(rp, rq, 422, "too-large", "%s (limit: --max-%svertices %zu)", msg,
+                              is_cage ? "cage-" : "", ro.max_vertices);
+        else
+            cbd_reply_problem(rp, rq, 422, "mesh-parse", "%s", msg);
+        goto cleanup;
+    }
+    if (m.nverts == 0 || m.ntris == 0) {
+        cbd_reply_problem(rp, rq, 422, "mesh-empty", "%s: the %s has %zu vertices and %zu triangles; "
+                          "at least one triangle is needed", name, kind, m.nverts, m.ntris);
+        goto cleanup;
+    }
+    json_t *report = NULL;
+    if (is_cage) {
+        cb_cage_report rep;
+        memset(&rep, 0, sizeof rep);
+        r = cb_cage_check(&m, NULL, &rep, &err);
+        reptext = cb_cage_report_json(&rep);
+        report = reptext ? json_loads(reptext, 0, NULL) : NULL;
+        if (r != CB_OK) {
+            char detail[600];
+            snprintf(detail, sizeof detail, "cage refused: %s", rep.reason[0] ? rep.reason : err.message);
+            json_t *o = json_pack("{s:s, s:s, s:i, s:s, s:s, s:s, s:[s], s:o}",
+                                  "type", "urn:cagebind:problem:cage-refused",
+                                  "title", "Unprocessable Content", "status", 422, "detail", detail,
+                                  "instance", rq->path, "request_id", "",
+                                  "reasons", rep.reason[0] ? rep.reason : err.message,
+                                  "report", report ? report : json_null());
+            if (o)
+                json_object_set_new(o, "request_id", json_sprintf("req-%llu", rq->rid));
+            char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
+            json_decref(o);
+            cbd_reply_body(rp, 422, "application/problem+json", s, s ? strlen(s) : 0);
+            goto cleanup;
+        }
+    }
+    const char *ctype = rq->content_type && cb_format_from_name(rq->content_type) == fmt
+                            ? rq->content_type : format_ctype(fmt);
+    char created[32];
+    cbd_rfc3339(cbd_now(), created);
+    json_t *o = json_pack("{s:s, s:s, s:s, s:s, s:I, s:I, s:I, s:o, s:s}", "id", rq->body_id,
+                          "kind", kind, "format", cb_format_name(fmt), "content_type", ctype,
+                          "bytes", (json_int_t)rq->body_size, "vertices", (json_int_t)m.nverts,
+                          "triangles", (json_int_t)m.ntris, "bbox", bbox_json(&m),
+                          "created", created);
+    if (o && is_cage)
+        json_object_set_new(o, "report", report ? report : json_null());
+    else
+        json_decref(report);
+    char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
+    json_decref(o);
+    if (!s || cbd_store_commit_blob(store, rq->body_path, rq->body_id, rq->body_size) ||
+        cbd_store_object_put(store, table, rq->body_id, ctype, s)) {
+        free(s);
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot store the %s", kind);
+        goto cleanup;
+    }
+    rq->body_path[0] = 0; /* renamed into the store */
+    cbd_reply_body(rp, 201, JSON_TYPE, s, strlen(s));
+    cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/%s/%s", table, rq->body_id);
+    cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", rq->body_id);
+cleanup:
+    free(summary);
+    free(reptext);
+    cb_mesh_free(&m);
+    cbd_unmap_file(data, size);
+}
+
+static void h_post_mesh(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    upload(rq, rp, 0);
+}
+
+static void h_post_cage(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    upload(rq, rp, 1);
+}
+
+static void get_object(cbd_request *rq, cbd_reply *rp, int is_cage)
+{
+    const char *table = is_cage ? "cages" : "meshes";
+    const char *id = rq->params[0];
+    char *summary = NULL, *ctype = NULL;
+    int have = valid_id(id) ? cbd_store_object_get(cbd_server_store(rq->srv), table, id, &summary,
+                                                   &ctype) : 0;
+    if (have <= 0) {
+        cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
+                          "no %s with id %s", is_cage ? "cage" : "mesh", id);
+        return;
+    }
+    if (cbd_etag_matches(rq, id)) {
+        reply_not_modified(rp, id);
+        free(summary);
+        free(ctype);
+        return;
+    }
+    const char *dl = cbd_query(rq, "download");
+    if (dl && strcmp(dl, "0") != 0 && strcmp(dl, "false") != 0) {
+        char path[1200];
+        cbd_store_blob_path(cbd_server_store(rq->srv), id, path, sizeof path);
+        int fd = open(path, O_RDONLY);
+        struct stat sb;
+        struct MHD_Response *resp = NULL;
+        if (fd >= 0 && fstat(fd, &sb) == 0)
+            resp = MHD_create_response_from_fd((uint64_t)sb.st_size, fd);
+        if (!resp) {
+            if (fd >= 0)
+                close(fd);
+            cbd_reply_problem(rp, rq, 500, "store-failed", "the blob of %s is missing", id);
+        } else {
+            rp->status = 200;
+            rp->stream = resp;
+            snprintf(rp->ctype, sizeof rp->ctype, "%s", ctype ? ctype : "application/octet-stream");
+        }
+        free(summary);
+    } else {
+        cbd_reply_body(rp, 200, JSON_TYPE, summary, strlen(summary));
+    }
+    cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", id);
+    free(ctype);
+}
+
+static void h_get_mesh(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    get_object(rq, rp, 0);
+}
+
+static void h_get_cage(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    get_object(rq, rp, 1);
+}
+
+static void delete_object(cbd_request *rq, cbd_reply *rp, int is_cage)
+{
+    char by[72] = "";
+    const char *id = rq->params[0];
+    int r = valid_id(id) ? cbd_store_object_delete(cbd_server_store(rq->srv),
+                                                   is_cage ? "cages" : "meshes", id, by) : 1;
+    if (r == 0)
+        cbd_reply_body(rp, 204, "", NULL, 0);
+    else if (r == 1)
+        cbd_reply_problem(rp, rq, 404, "not-found", "no %s with id %s", is_cage ? "cage" : "mesh", id);
+    else if (r == 2)
+        cbd_reply_problem(rp, rq, 409, "in-use", "%s %s is referenced by %s; it stays while "
+                          "bindings or unfinished jobs use it", is_cage ? "cage" : "mesh", id, by);
+    else
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete %s", id);
+}
+
+static void h_delete_mesh(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    delete_object(rq, rp, 0);
+}
+
+static void h_delete_cage(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    delete_object(rq, rp, 1);
+}
+
+/* ------------------------------------------------------------------- jobs */
+
+static json_t *job_json(const cbd_job_row *j, int cancel_requested)
+{
+    char c[32], s[32], f[32];
+    cbd_rfc3339(j->created, c);
+    cbd_rfc3339(j->started, s);
+    cbd_rfc3339(j->finished, f);
+    int succeeded = strcmp(j->state, "succeeded") == 0;
+    double frac = j->total > 0 ? (double)j->done / (double)j->total : succeeded ? 1.0 : 0.0;
+    json_t *params = j->params ? json_loads(j->params, 0, NULL) : NULL;
+    json_t *err = j->error ? json_loads(j->error, 0, NULL) : NULL;
+    char href[128];
+    snprintf(href, sizeof href, "/v1/jobs/%s", j->id);
+    return json_pack("{s:s, s:s, s:s, s:s, s:s, s:s, s:s, s:o, s:{s:f, s:s, s:I, s:I},"
+                     " s:s, s:o, s:o, s:o, s:o, s:b, s:o}",
+                     "id", j->id, "href", href, "state", j->state, "mesh", j->mesh, "cage", j->cage,
+                     "method", j->method, "precision", j->precision,
+                     "params", params ? params : json_object(), "progress", "fraction", frac,
+                     "stage", j->stage, "done", (json_int_t)j->done, "total", (json_int_t)j->total,
+                     "created", c, "started", j->started > 0 ? json_string(s) : json_null(),
+                     "finished", j->finished > 0 ? json_string(f) : json_null(),
+                     "device", j->device[0] ? json_string(j->device) : json_null(),
+                     "error", err ? err : json_null(), "cancel_requested", cancel_requested,
+                     "binding", j->binding[0] ? json_string(j->binding) : json_null());
+}
+
+static int job_active(const cbd_job_row *j)
+{
+    return strcmp(j->state, "queued") == 0 || strcmp(j->state, "running") == 0;
+}
+
+static void h_get_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    cbd_job_row j;
+    int r = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
+    if (r != 1) {
+        cbd_reply_problem(rp, rq, r < 0 ? 500 : 404, r < 0 ? "store-failed" : "not-found",
+                          "no job with id %s", rq->params[0]);
+        cbd_job_row_free(&j);
+        return;
+    }
+    int cancel = 0;
+    cbd_jobs_overlay(cbd_server_jobs(rq->srv), &j, &cancel);
+    if (job_active(&j))
+        cbd_reply_header(rp, MHD_HTTP_HEADER_RETRY_AFTER, "1");
+    reply_json(rp, 200, job_json(&j, cancel));
+    cbd_job_row_free(&j);
+}
+
+static void h_delete_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    int r = cbd_jobs_cancel(cbd_server_jobs(rq->srv), rq->params[0]);
+    cbd_job_row j;
+    int have = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
+    if (r < 0 || have != 1) {
+        cbd_reply_problem(rp, rq, 404, "not-found", "no job with id %s", rq->params[0]);
+    } else if (r == 2) {
+        cbd_reply_problem(rp, rq, 409, "job-finished", "job %s already %s; only queued or running "
+                          "jobs can be canceled", j.id, j.state);
+    } else {
+        int cancel = 0;
+        cbd_jobs_overlay(cbd_server_jobs(rq->srv), &j, &cancel);
+        if (r == 1)
+            cbd_reply_header(rp, MHD_HTTP_HEADER_RETRY_AFTER, "1");
+        reply_json(rp, r == 0 ? 200 : 202, job_json(&j, r == 1 ? 1 : cancel));
+    }
+    cbd_job_row_free(&j);
+}
+
+static void h_list_jobs(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    const char *ls = cbd_query(rq, "limit"), *after = cbd_query(rq, "after");
+    long limit = 50;
+    if (ls) {
+        char *end;
+        errno = 0;
+        limit = strtol(ls, &end, 10);
+        if (errno || end == ls || *end || limit < 1 || limit > 1000) {
+            cbd_reply_problem(rp, rq, 400, "bad-parameter", "limit=%s: expected an integer in [1, 1000]", ls);
+            return;
+        }
+    }
+    cbd_store *store = cbd_server_store(rq->srv);
+    if (after) {
+        cbd_job_row a;
+        int have = cbd_store_job_get(store, after, &a);
+        cbd_job_row_free(&a);
+        if (have != 1) {
+            cbd_reply_problem(rp, rq, 400, "bad-parameter", "after=%s: no such job", after);
+            return;
+        }
+    }
+    cbd_job_row *rows;
+    int n, more;
+    if (cbd_store_job_list(store, after, (int)limit, &rows, &n, &more)) {
+        free(rows);
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot list jobs");
+        return;
+    }
+    json_t *arr = json_array();
+    for (int i = 0; i < n; i++) {
+        int cancel = 0;
+        cbd_jobs_overlay(cbd_server_jobs(rq->srv), &rows[i], &cancel);
+        json_array_append_new(arr, job_json(&rows[i], cancel));
+    }
+    json_t *next = json_null();
+    if (more && n > 0) {
+        next = json_sprintf("/v1/jobs?limit=%ld&after=%s", limit, rows[n - 1].id);
+        cbd_reply_header(rp, "Link", "</v1/jobs?limit=%ld&after=%s>; rel=\"next\"", limit,
+                         rows[n - 1].id);
+    }
+    for (int i = 0; i < n; i++)
+        cbd_job_row_free(&rows[i]);
+    free(rows);
+    reply_json(rp, 200, json_pack("{s:o, s:o}", "jobs", arr, "next", next));
+}
+
+/* --------------------------------------------------------------- bindings */
+
+static int read_small_body(const cbd_request *rq, char **out, size_t *len)
+{
+    void *data;
+    size_t size;
+    *out = NULL;
+    if (cbd_map_file(rq->body_path, &data, &size))
+        return -1;
+    *out = malloc(size + 1);
+    if (*out) {
+        memcpy(*out, data, size);
+        (*out)[size] = 0;
+        *len = size;
+    }
+    cbd_unmap_file(data, size);
+    return *out ? 0 : -1;
+}
+
+/* The binding id: sha256 over everything that determines the weights. */
+static void binding_id(const char *mesh, const char *cage, const char *method,
+                       const char *precision, const char *params, char out[72])
+{
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *f = open_memstream(&buf, &len);
+    if (!f) {
+        out[0] = 0;
+        return;
+    }
+    fprintf(f, "cagebind-binding-v1\nmesh=%s\ncage=%s\nmethod=%s\nprecision=%s\nparams=%s\nengine=%s\n",
+            mesh, cage, method, precision, params, CB_VERSION);
+    fclose(f);
+    cb_sha256_hex(buf, len, out);
+    free(buf);
+}
+
+static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    char *text = NULL, *canon = NULL;
+    size_t len = 0;
+    json_t *root = NULL;
+    json_error_t je;
+    cbd_job_row req, job;
+    memset(&req, 0, sizeof req);
+    memset(&job, 0, sizeof job);
+    cbd_store *store = cbd_server_store(rq->srv);
+    if (read_small_body(rq, &text, &len)) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot read the request body");
+        goto cleanup;
+    }
+    root = json_loadb(text, len, 0, &je);
+    if (!root) {
+        cbd_reply_problem(rp, rq, 400, "malformed-json", "malformed JSON at line %d, column %d "
+                          "(byte %d): %s", je.line, je.column, je.position, je.text);
+        goto cleanup;
+    }
+    if (!json_is_object(root)) {
+        cbd_reply_problem(rp, rq, 400, "malformed-json", "the body must be a JSON object "
+                          "{mesh, cage, method, precision, params}");
+        goto cleanup;
+    }
+    const char *key;
+    json_t *val;
+    json_object_foreach(root, key, val) {
+        if (strcmp(key, "mesh") && strcmp(key, "cage") && strcmp(key, "method") &&
+            strcmp(key, "precision") && strcmp(key, "params")) {
+            cbd_reply_problem(rp, rq, 400, "unknown-field", "unknown field '%s' (expected mesh, "
+                              "cage, method, precision, params)", key);
+            goto cleanup;
+        }
+    }
+    static const char *const required[] = {"mesh", "cage", "method"};
+    for (int i = 0; i < 3; i++) {
+        json_t *v = json_object_get(root, required[i]);
+        if (!v) {
+            cbd_reply_problem(rp, rq, 400, "missing-field", "missing field '%s'", required[i]);
+            goto cleanup;
+        }
+        if (!json_is_string(v)) {
+            cbd_reply_problem(rp, rq, 400, "bad-field", "field '%s' must be a string", required[i]);
+            goto cleanup;
+        }
+    }
+    const char *mesh = json_string_value(json_object_get(root, "mesh"));
+    const char *cage = json_string_value(json_object_get(root, "cage"));
+    const char *method = json_string_value(json_object_get(root, "method"));
+    json_t *pj = json_object_get(root, "precision");
+    if (pj && !json_is_string(pj)) {
+        cbd_reply_problem(rp, rq, 400, "bad-field", "field 'precision' must be a string");
+        goto cleanup;
+    }
+    const char *precision = pj ? json_string_value(pj) : "fp64";
+    json_t *params = json_object_get(root, "params");
+    if (params && !json_is_object(params)) {
+        cbd_reply_problem(rp, rq, 400, "bad-field", "field 'params' must be an object");
+        goto cleanup;
+    }
+    cb_method m = cb_method_from_name(method);
+    if (m != CB_METHOD_MVC && m != CB_METHOD_GREEN) {
+        cbd_reply_problem(rp, rq, 422, "unknown-method", "field 'method': '%s' is not supported by "
+                          "this server (supported: mvc, green)", method);
+        goto cleanup;
+    }
+    if (strcmp(precision, "fp32") && strcmp(precision, "fp64")) {
+        cbd_reply_problem(rp, rq, 422, "unknown-precision", "field 'precision': '%s' is not fp32 "
+                          "or fp64", precision);
+        goto cleanup;
+    }
+    if (params) {
+        json_object_foreach(params, key, val) {
+            if (strcmp(key, "tol_rel") != 0) {
+                cbd_reply_problem(rp, rq, 422, "unknown-parameter", "field 'params': unknown "
+                                  "parameter '%s' for method %s (known: tol_rel)", key, method);
+                goto cleanup;
+            }
+            double t = json_is_number(val) ? json_number_value(val) : -1;
+            if (!(t > 0 && t < 1)) {
+                cbd_reply_problem(rp, rq, 422, "bad-parameter", "field 'params.tol_rel' must be "
+                                  "a number in (0, 1)");
+                goto cleanup;
+            }
+        }
+    }
+    const char *fields[2] = {"mesh", "cage"}, *ids[2] = {mesh, cage};
+    for (int i = 0; i < 2; i++) {
+        int have = valid_id(ids[i]) ? cbd_store_object_get(store, i ? "cages" : "meshes", ids[i],
+                                                           NULL, NULL) : 0;
+        if (have != 1) {
+            cbd_reply_problem(rp, rq, have < 0 ? 500 : 422, "unknown-reference",
+                              "field '%s': no %s with id %s (upload it with POST /v1/%s)", fields[i],
+                              fields[i], ids[i], i ? "cages" : "meshes");
+            goto cleanup;
+        }
+    }
+    canon = json_dumps(params ? params : json_object(), JSON_COMPACT | JSON_SORT_KEYS);
+    if (!canon) {
+        cbd_reply_problem(rp, rq, 500, "internal", "out of memory");
+        goto cleanup;
+    }
+    binding_id(mesh, cage, method, precision, canon, req.binding);
+    snprintf(req.mesh, sizeof req.mesh, "%s", mesh);
+    snprintf(req.cage, sizeof req.cage, "%s", cage);
+    snprintf(req.method, sizeof req.method, "%s", cb_method_name(m));
+    snprintf(req.precision, sizeof req.precision, "%s", precision);
+    req.params = canon;
+    int r = cbd_jobs_submit(cbd_server_jobs(rq->srv), &req, &job);
+    req.params = NULL;
+    switch (r) {
+    case CBD_SUBMIT_NEW:
+    case CBD_SUBMIT_EXISTING: {
+        int cancel = 0;
+        cbd_jobs_overlay(cbd_server_jobs(rq->srv), &job, &cancel);
+        cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/jobs/%s", job.id);
+        cbd_reply_header(rp, MHD_HTTP_HEADER_RETRY_AFTER, "1");
+        reply_json(rp, 202, job_json(&job, cancel));
+        break;
+    }
+    case CBD_SUBMIT_DONE: {
+        cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/bindings/%s", req.binding);
+        json_t *o = json_pack("{s:s, s:o}", "binding", req.binding, "job",
+                              job.id[0] ? job_json(&job, 0) : json_null());
+        reply_json(rp, 303, o);
+        break;
+    }
+    case CBD_SUBMIT_FULL:
+        cbd_reply_problem(rp, rq, 429, "queue-full", "%zu bind jobs are queued, the limit "
+                          "(--max-queue); retry later", cbd_server_config(rq->srv)->max_queue);
+        cbd_reply_header(rp, MHD_HTTP_HEADER_RETRY_AFTER, "5");
+        break;
+    default:
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot create the job");
+    }
+cleanup:
+    cbd_job_row_free(&job);
+    json_decref(root);
+    free(canon);
+    free(text);
+}
+
+static int get_binding(cbd_request *rq, cbd_reply *rp, cbd_binding_row *b)
+{
+    int r = valid_id(rq->params[0]) ? cbd_store_binding_get(cbd_server_store(rq->srv),
+                                                            rq->params[0], b) : 0;
+    if (r != 1)
+        cbd_reply_problem(rp, rq, r < 0 ? 500 : 404, r < 0 ? "store-failed" : "not-found",
+                          "no binding with id %s (bindings exist once their job succeeded)",
+                          rq->params[0]);
+    return r == 1 ? 0 : -1;
+}
+
+static void h_get_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    cbd_binding_row b;
+    if (get_binding(rq, rp, &b) == 0) {
+        if (cbd_etag_matches(rq, b.id)) {
+            reply_not_modified(rp, b.id);
+        } else {
+            cbd_reply_body(rp, 200, JSON_TYPE, b.meta, strlen(b.meta));
+            b.meta = NULL;
+            cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", b.id);
+        }
+    }
+    cbd_binding_row_free(&b);
+}
+
+static void h_delete_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    const char *id = rq->params[0];
+    int r = valid_id(id) ? cbd_store_binding_delete(cbd_server_store(rq->srv), id) : 1;
+    if (r == 0)
+        cbd_reply_body(rp, 204, "", NULL, 0);
+    else if (r == 1)
+        cbd_reply_problem(rp, rq, 404, "not-found", "no binding with id %s", id);
+    else
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete binding %s", id);
+}
+
+/* Streams the weights: the stored f64 rows, sliced to columns [c0, c1) and
+ * converted to the requested dtype block by block, optionally through a
+ * streaming zstd compressor. Memory stays O(block), whatever N. */
+typedef struct wstream {
+    int fd;
+    long long data_off;
+    size_t npoints, nsrc, c0, c1;
+    cb_dtype dt;
+    char hdr[256];
+    size_t hlen, hpos;
+    size_t row;            /* next source row to read */
+    size_t block_rows;
+    double *src;           /* block_rows * nsrc */
+    unsigned char *out;    /* converted block */
+    size_t out_len, out_pos;
+    ZSTD_CCtx *z;
+    unsigned char *zin;
+    size_t zin_len, zin_pos;
+    int raw_eof, z_done;
+} wstream;
+
+static void wstream_free(void *cls)
+{
+    wstream *w = cls;
+    if (!w)
+        return;
+    if (w->fd >= 0)
+        close(w->fd);
+    free(w->src);
+    free(w->out);
+    free(w->zin);
+    ZSTD_freeCCtx(w->z);
+    free(w);
+}
+
+/* Next bytes of the uncompressed .npy; 0 at the end, -1 on error. */
+static ssize_t raw_next(wstream *w, unsigned char *dst, size_t cap)
+{
+    size_t n = 0;
+    while (n < cap) {
+        if (w->hpos < w->hlen) {
+            size_t k = w->hlen - w->hpos < cap - n ? w->hlen - w->hpos : cap - n;
+            memcpy(dst + n, w->hdr + w->hpos, k);
+            w->hpos += k;
+            n += k;
+            continue;
+        }
+        if (w->out_pos == w->out_len) {
+            if (w->row >= w->npoints)
+                break;
+            size_t rows = w->npoints - w->row < w->block_rows ? w->npoints - w->row : w->block_rows;
+            size_t bytes = rows * w->nsrc * sizeof(double), got = 0;
+            off_t off = (off_t)w->data_off + (off_t)(w->row * w->nsrc * sizeof(double));
+            while (got < bytes) {
+                ssize_t r = pread(w->fd, (char *)w->src + got, bytes - got, off + (off_t)got);
+                if (r < 0 && errno == EINTR)
+                    continue;
+                if (r <= 0)
+                    return -1;
+                got += (size_t)r;
+            }
+            size_t nc = w->c1 - w->c0, k = 0;
+            for (size_t i = 0; i < rows; i++) {
+                const double *srow = w->src + i * w->nsrc + w->c0;
+                if (w->dt == CB_DTYPE_F32) {
+                    float *o = (float *)w->out + k;
+                    for (size_t c = 0; c < nc; c++)
+                        o[c] = (float)srow[c];
+                } else {
+                    memcpy((double *)w->out + k, srow, nc * sizeof(double));
+                }
+                k += nc;
+            }
+            w->out_len = k * (w->dt == CB_DTYPE_F32 ? 4 : 8);
+            w->out_pos = 0;
+            w->row += rows;
+        }
+        size_t k = w->out_len - w->out_pos < cap - n ? w->out_len - w->out_pos : cap - n;
+        memcpy(dst + n, w->out + w->out_pos, k);
+        w->out_pos += k;
+        n += k;
+    }
+    return (ssize_t)n;
+}
+
+static ssize_t wstream_read(void *cls, uint64_t pos, char *buf, size_t max)
+{
+    wstream *w = cls;
+    (void)pos;
+    if (!w->z) {
+        ssize_t n = raw_next(w, (unsigned char *)buf, max);
+        return n < 0 ? MHD_CONTENT_READER_END_WITH_ERROR : n == 0 ? MHD_CONTENT_READER_END_OF_STREAM : n;
+    }
+    ZSTD_outBuffer out = {buf, max, 0};
+    while (out.pos == 0) {
+        if (w->z_done)
+            return MHD_CONTENT_READER_END_OF_STREAM;
+        if (w->zin_pos == w->zin_len && !w->raw_eof) {
+            ssize_t n = raw_next(w, w->zin, ZSTD_CStreamInSize());
+            if (n < 0)
+                return MHD_CONTENT_READER_END_WITH_ERROR;
+            w->zin_len = (size_t)n;
+            w->zin_pos = 0;
+            if (n == 0)
+                w->raw_eof = 1;
+        }
+        ZSTD_inBuffer in = {w->zin, w->zin_len, w->zin_pos};
+        size_t rem = ZSTD_compressStream2(w->z, &out, &in, w->raw_eof ? ZSTD_e_end : ZSTD_e_continue);
+        if (ZSTD_isError(rem))
+            return MHD_CONTENT_READER_END_WITH_ERROR;
+        w->zin_pos = in.pos;
+        if (w->raw_eof && rem == 0)
+            w->z_done = 1;
+    }
+    return (ssize_t)out.pos;
+}
+
+static int accepts_zstd(const char *ae)
+{
+    /* Token match, honouring an explicit q=0. */
+    for (const char *p = ae; p && (p = strstr(p, "zstd")); p += 4) {
+        int start = p == ae || p[-1] == ' ' || p[-1] == ',';
+        int end = p[4] == 0 || p[4] == ',' || p[4] == ';' || p[4] == ' ';
+        if (start && end) {
+            const char *q = strstr(p, "q=");
+            const char *comma = strchr(p, ',');
+            if (q && (!comma || q < comma) && strtod(q + 2, NULL) == 0)
+                return 0;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static void h_get_weights(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    cbd_binding_row b;
+    wstream *w = NULL;
+    if (get_binding(rq, rp, &b))
+        goto cleanup;
+    const char *dts = cbd_query(rq, "dtype"), *part = cbd_query(rq, "part");
+    cb_dtype dt = CB_DTYPE_F64;
+    if (dts && strcmp(dts, "f32") == 0)
+        dt = CB_DTYPE_F32;
+    else if (dts && strcmp(dts, "f64") != 0) {
+        cbd_reply_problem(rp, rq, 400, "bad-parameter", "dtype=%s: expected f32 or f64", dts);
+        goto cleanup;
+    }
+    size_t c0 = 0, c1 = (size_t)b.ncols;
+    if (part && strcmp(part, "phi") == 0) {
+        c1 = (size_t)b.nphi;
+    } else if (part && strcmp(part, "psi") == 0) {
+        if (b.npsi == 0) {
+            cbd_reply_problem(rp, rq, 422, "no-psi", "part=psi: binding %s has no psi columns "
+                              "(only Green bindings do)", b.id);
+            goto cleanup;
+        }
+        c0 = (size_t)b.nphi;
+    } else if (part) {
+        cbd_reply_problem(rp, rq, 400, "bad-parameter", "part=%s: expected phi or psi", part);
+        goto cleanup;
+    }
+    int zstd = accepts_zstd(rq->accept_encoding);
+    char etag[160];
+    snprintf(etag, sizeof etag, "%s;%s;%s%s", b.id, dt == CB_DTYPE_F32 ? "f32" : "f64",
+             part ? part : "all", zstd ? ";zstd" : "");
+    if (cbd_etag_matches(rq, etag)) {
+        reply_not_modified(rp, etag);
+        goto cleanup;
+    }
+    w = calloc(1, sizeof *w);
+    if (!w)
+        goto oom;
+    w->fd = -1;
+    char path[1200];
+    cbd_store_blob_path(cbd_server_store(rq->srv), b.weights, path, sizeof path);
+    w->fd = open(path, O_RDONLY);
+    if (w->fd < 0) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "the weights blob of %s is missing", b.id);
+        goto cleanup;
+    }
+    w->data_off = b.data_offset;
+    w->npoints = (size_t)b.npoints;
+    w->nsrc = (size_t)b.ncols;
+    w->c0 = c0;
+    w->c1 = c1;
+    w->dt = dt;
+    size_t shape[2] = {w->npoints, c1 - c0};
+    if (cb_npy_header(dt, shape, 2, w->hdr, sizeof w->hdr, &w->hlen) != CB_OK)
+        goto oom;
+    w->block_rows = w->nsrc ? 65536 / (w->nsrc * sizeof(double)) : 1;
+    if (w->block_rows == 0)
+        w->block_rows = 1;
+    w->src = malloc(w->block_rows * (w->nsrc ? w->nsrc : 1) * sizeof(double));
+    w->out = malloc(w->block_rows * (w->nsrc ? w->nsrc : 1) * sizeof(double));
+    if (!w->src || !w->out)
+        goto oom;
+    uint64_t total = (uint64_t)w->hlen +
+                     (uint64_t)w->npoints * (c1 - c0) * (dt == CB_DTYPE_F32 ? 4u : 8u);
+    if (zstd) {
+        w->z = ZSTD_createCCtx();
+        w->zin = malloc(ZSTD_CStreamInSize());
+        if (!w->z || !w->zin)
+            goto oom;
+        ZSTD_CCtx_setParameter(w->z, ZSTD_c_compressionLevel, 3);
+        ZSTD_CCtx_setPledgedSrcSize(w->z, total);
+    }
+    struct MHD_Response *resp = MHD_create_response_from_callback(
+        zstd ? MHD_SIZE_UNKNOWN : total, 64 * 1024, wstream_read, w, wstream_free);
+    if (!resp)
+        goto oom;
+    w = NULL; /* owned by the response */
+    rp->status = 200;
+    rp->stream = resp;
+    snprintf(rp->ctype, sizeof rp->ctype, "application/x-npy");
+    cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", etag);
+    cbd_reply_header(rp, MHD_HTTP_HEADER_VARY, "Accept-Encoding");
+    cbd_reply_header(rp, "X-Uncompressed-Length", "%llu", (unsigned long long)total);
+    cbd_reply_header(rp, MHD_HTTP_HEADER_CONTENT_DISPOSITION, "attachment; filename=\"weights%s%s.npy\"",
+                     part ? "-" : "", part ? part : "");
+    if (zstd)
+        cbd_reply_header(rp, MHD_HTTP_HEADER_CONTENT_ENCODING, "zstd");
+    goto cleanup;
+oom:
+    cbd_reply_problem(rp, rq, 500, "internal", "out of memory");
+cleanup:
+    wstream_free(w);
+    cbd_binding_row_free(&b);
+}
+
+/* Reads the stored f64 weights of a binding into memory. */
+static int load_weights(cbd_store *store, const cbd_binding_row *b, cb_method m, cb_weights *w)
+{
+    char path[1200];
+    memset(w, 0, sizeof *w);
+    if (cb_weights_alloc(w, m, (size_t)b->npoints, (size_t)b->nphi, (size_t)b->npsi) != CB_OK)
+        return -1;
+    cbd_store_blob_path(store, b->weights, path, sizeof path);
+    int fd = open(path, O_RDONLY);
+    size_t bytes = (size_t)b->npoints * (size_t)b->ncols * sizeof(double), got = 0;
+    while (fd >= 0 && got < bytes) {
+        ssize_t r = pread(fd, (char *)w->w + got, bytes - got, (off_t)(b->data_offset + (long long)got));
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r <= 0)
+            break;
+        got += (size_t)r;
+    }
+    if (fd >= 0)
+        close(fd);
+    if (got != bytes) {
+        cb_weights_free(w);
+        return -1;
+    }
+    return 0;
+}
+
+static int has_npy_magic(const void *data, size_t size)
+{
+    return size >= 6 && memcmp(data, "\x93NUMPY", 6) == 0;
+}
+
+static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    cbd_store *store = cbd_server_store(rq->srv);
+    const cbd_config *cfg = cbd_server_config(rq->srv);
+    cbd_binding_row b;
+    cb_mesh rest, mesh, defm, outm;
+    cb_weights w;
+    cb_error err;
+    void *data = NULL;
+    size_t size = 0;
+    double *frames = NULL, *out = NULL;
+    json_t *meta = NULL;
+    char *msum = NULL;
+    json_t *mj = NULL;
+    void *obuf = NULL;
+    size_t olen = 0;
+    memset(&rest, 0, sizeof rest);
+    memset(&mesh, 0, sizeof mesh);
+    memset(&defm, 0, sizeof defm);
+    memset(&w, 0, sizeof w);
+    memset(&err, 0, sizeof err);
+    if (get_binding(rq, rp, &b))
+        goto cleanup;
+    meta = json_loads(b.meta, 0, NULL);
+    cb_method method = cb_method_from_name(json_string_value(json_object_get(meta, "method")));
+    size_t C = (size_t)b.nphi, N = (size_t)b.npoints;
+    if (cbd_map_file(rq->body_path, &data, &size)) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot read the request body");
+        goto cleanup;
+    }
+    if (size == 0) {
+        cbd_reply_problem(rp, rq, 400, "empty-body", "the body is empty: send a deformed cage "
+                          "(OBJ, OFF, PLY with %zu vertices) or a .npy of shape (F, %zu, 3)", C, C);
+        goto cleanup;
+    }
+    size_t nframes = 1;
+    int input_npy = has_npy_magic(data, size), ndim_in = 2;
+    if (input_npy) {
+        size_t shape[3];
+        int ndim;
+        cb_dtype dt;
+        if (cb_npy_read_memory(data, size, "body.npy", &frames, shape, &ndim, &dt, &err) != CB_OK) {
+            char msg[700];
+            cb_error_format(&err, msg, sizeof msg);
+            cbd_reply_problem(rp, rq, 422, "npy-parse", "%s", msg);
+            goto cleanup;
+        }
+        ndim_in = ndim;
+        int ok = (ndim == 2 && shape[0] == C && shape[1] == 3) ||
+                 (ndim == 3 && shape[1] == C && shape[2] == 3 && shape[0] > 0);
+        if (!ok) {
+            cbd_reply_problem(rp, rq, 422, "shape-mismatch", "the .npy must have shape (F, %zu, 3) "
+                              "or (%zu, 3): %zu is the cage's vertex count", C, C, C);
+            goto cleanup;
+        }
+        nframes = ndim == 3 ? shape[0] : 1;
+    } else {
+        cb_format fmt;
+        if (rq->content_type) {
+            char ct[96];
+            snprintf(ct, sizeof ct, "%s", rq->content_type);
+            char *semi = strchr(ct, ';');
+            if (semi)
+                *semi = 0;
+            fmt = cb_format_from_name(ct);
+        } else {
+            fmt = CB_FMT_AUTO;
+        }
+        if (fmt == CB_FMT_AUTO)
+            fmt = cb_format_detect(data, size);
+        cb_read_options ro;
+        memset(&ro, 0, sizeof ro);
+        ro.max_vertices = cfg->max_cage_vertices;
+        if (fmt == CB_FMT_AUTO) {
+            cbd_reply_problem(rp, rq, 415, "unsupported-format", "the body is neither a .npy nor "
+                              "a mesh in OBJ, OFF, PLY or STL");
+            goto cleanup;
+        }
+        if (cb_mesh_read_memory(data, size, fmt, "deformed-cage", &ro, &defm, &err) != CB_OK) {
+            char msg[700];
+            cb_error_format(&err, msg, sizeof msg);
+            cbd_reply_problem(rp, rq, 422, "mesh-parse", "%s", msg);
+            goto cleanup;
+        }
+        if (defm.nverts != C) {
+            cbd_reply_problem(rp, rq, 422, "shape-mismatch", "the deformed cage has %zu vertices; "
+                              "the binding's cage has %zu", defm.nverts, C);
+            goto cleanup;
+        }
+        frames = defm.verts;
+        defm.verts = NULL;
+    }
+    const char *fq = cbd_query(rq, "format");
+    msum = NULL;
+    if (cbd_store_object_get(store, "meshes", b.mesh, &msum, NULL) == 1)
+        mj = json_loads(msum, 0, NULL);
+    cb_format ofmt = cb_format_from_name(json_string_value(json_object_get(mj, "format")));
+    int out_npy = input_npy;
+    if (fq) {
+        out_npy = strcmp(fq, "npy") == 0;
+        if (!out_npy) {
+            ofmt = cb_format_from_name(fq);
+            if (ofmt != CB_FMT_OBJ && ofmt != CB_FMT_OFF && ofmt != CB_FMT_PLY) {
+                cbd_reply_problem(rp, rq, 400, "bad-parameter", "format=%s: expected obj, off, ply or npy", fq);
+                goto cleanup;
+            }
+        }
+    }
+    if (!out_npy && ofmt != CB_FMT_OFF && ofmt != CB_FMT_PLY)
+        ofmt = CB_FMT_OBJ;
+    if (!out_npy && nframes > 1) {
+        cbd_reply_problem(rp, rq, 422, "frames-need-npy", "%zu frames need format=npy; mesh formats "
+                          "hold one frame", nframes);
+        goto cleanup;
+    }
+    if (N * nframes > cfg->max_deform || (nframes && N * nframes / nframes != N)) {
+        cbd_reply_problem(rp, rq, 413, "deform-too-large", "%zu points x %zu frames exceeds the "
+                          "synchronous limit of %zu (--max-deform); send fewer frames per request",
+                          N, nframes, cfg->max_deform);
+        goto cleanup;
+    }
+    if (cbd_load_mesh(store, b.cage, 1, 0, &rest, &err) != CB_OK ||
+        load_weights(store, &b, method, &w)) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot load the binding's cage or weights");
+        goto cleanup;
+    }
+    out = malloc(nframes * N * 3 * sizeof(double));
+    if (!out) {
+        cbd_reply_problem(rp, rq, 507, "no-memory", "cannot allocate %zu x %zu x 3 doubles", nframes, N);
+        goto cleanup;
+    }
+    if (cbd_engine_deform(eng, &w, &rest, frames, nframes, out, &err) != CB_OK) {
+        cbd_reply_problem(rp, rq, 500, "deform-failed", "%s", err.message);
+        goto cleanup;
+    }
+    if (out_npy) {
+        const char *dq = cbd_query(rq, "dtype");
+        cb_dtype dt = dq && strcmp(dq, "f32") == 0 ? CB_DTYPE_F32 : CB_DTYPE_F64;
+        size_t shape[3] = {nframes, N, 3};
+        int nd = ndim_in == 3 ? 3 : 2;
+        char hdr[256];
+        size_t hlen;
+        if (cb_npy_header(dt, nd == 3 ? shape : shape + 1, nd, hdr, sizeof hdr, &hlen) != CB_OK)
+            goto oom;
+        size_t count = nframes * N * 3, es = dt == CB_DTYPE_F32 ? 4 : 8;
+        char *buf = malloc(hlen + count * es);
+        if (!buf)
+            goto oom;
+        memcpy(buf, hdr, hlen);
+        if (dt == CB_DTYPE_F32)
+            for (size_t i = 0; i < count; i++) {
+                float f = (float)out[i];
+                memcpy(buf + hlen + 4 * i, &f, 4);
+            }
+        else
+            memcpy(buf + hlen, out, count * 8);
+        cbd_reply_body(rp, 200, "application/x-npy", buf, hlen + count * es);
+    } else {
+        if (cbd_load_mesh(store, b.mesh, 0, 0, &mesh, &err) != CB_OK || mesh.nverts != N) {
+            cbd_reply_problem(rp, rq, 500, "store-failed", "cannot load the binding's mesh");
+            goto cleanup;
+        }
+        outm = mesh;
+        outm.verts = out;
+        if (cb_mesh_write_memory(ofmt, &outm, &obuf, &olen, &err) != CB_OK) {
+            cbd_reply_problem(rp, rq, 500, "write-failed", "%s", err.message);
+            goto cleanup;
+        }
+        cbd_reply_body(rp, 200, format_ctype(ofmt), obuf, olen);
+        obuf = NULL;
+    }
+    goto cleanup;
+oom:
+    cbd_reply_problem(rp, rq, 507, "no-memory", "out of memory");
+cleanup:
+    free(obuf);
+    json_decref(mj);
+    free(msum);
+    json_decref(meta);
+    free(out);
+    free(frames);
+    cb_weights_free(&w);
+    cb_mesh_free(&rest);
+    cb_mesh_free(&mesh);
+    cb_mesh_free(&defm);
+    cbd_unmap_file(data, size);
+    cbd_binding_row_free(&b);
+}
+
+/* ----------------------------------------------------------------- routes */
+
+static const cbd_route routes[] = {
+    {"GET", "/livez", h_livez, 0, 0},
+    {"GET", "/readyz", h_readyz, 0, 0},
+    {"GET", "/metrics", h_metrics, 0, 0},
+    {"GET", "/v1/openapi.yaml", h_openapi, 0, 0},
+    {"GET", "/v1/devices", h_devices, 0, 0},
+    {"POST", "/v1/meshes", h_post_mesh, SIZE_MAX, CBD_ROUTE_OFFLOAD},
+    {"GET", "/v1/meshes/{id}", h_get_mesh, 0, 0},
+    {"HEAD", "/v1/meshes/{id}", h_get_mesh, 0, 0},
+    {"DELETE", "/v1/meshes/{id}", h_delete_mesh, 0, 0},
+    {"POST", "/v1/cages", h_post_cage, SIZE_MAX, CBD_ROUTE_OFFLOAD},
+    {"GET", "/v1/cages/{id}", h_get_cage, 0, 0},
+    {"HEAD", "/v1/cages/{id}", h_get_cage, 0, 0},
+    {"DELETE", "/v1/cages/{id}", h_delete_cage, 0, 0},
+    {"POST", "/v1/bindings", h_post_binding, BINDING_BODY_LIMIT, 0},
+    {"GET", "/v1/bindings/{id}", h_get_binding, 0, 0},
+    {"DELETE", "/v1/bindings/{id}", h_delete_binding, 0, 0},
+    {"GET", "/v1/bindings/{id}/weights", h_get_weights, 0, 0},
+    {"POST", "/v1/bindings/{id}/deform", h_deform, SIZE_MAX, CBD_ROUTE_OFFLOAD},
+    {"GET", "/v1/jobs", h_list_jobs, 0, 0},
+    {"GET", "/v1/jobs/{id}", h_get_job, 0, 0},
+    {"DELETE", "/v1/jobs/{id}", h_delete_job, 0, 0},
+};
+
+const cbd_route *cbd_routes(size_t *n)
+{
+    *n = sizeof routes / sizeof routes[0];
+    return routes;
+}

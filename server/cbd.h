@@ -1,0 +1,320 @@
+/* cagebindd internals: one header for the daemon's modules (not installed).
+ *
+ *   log.c      level-gated key=value logging
+ *   config.c   flags and key=value config files
+ *   store.c    content-addressed blobs + SQLite (WAL) metadata
+ *   engine.c   the one seam to the engine: bind / deform (CPU now, OpenCL later)
+ *   pool.c     worker threads for offloaded request work (parse, deform)
+ *   jobs.c     the bind job queue and its workers
+ *   http.c     libmicrohttpd plumbing: routing, uploads, replies, metrics
+ *   api.c      the REST v1 handlers and the route table
+ *
+ * Everything non-static here starts with cbd_. */
+#ifndef CBD_H
+#define CBD_H
+
+#include "cagebind.h"
+
+#include <pthread.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#if defined(__GNUC__)
+#define CBD_PRINTF(a, b) __attribute__((format(printf, a, b)))
+#else
+#define CBD_PRINTF(a, b)
+#endif
+
+/* ---------------------------------------------------------------- log.c */
+
+enum { CBD_LOG_ERROR = 0, CBD_LOG_WARN, CBD_LOG_INFO, CBD_LOG_DEBUG };
+
+/* The level is set once at startup, before any thread exists; it is stored
+ * atomically so that a second in-process server (tests) may change it. */
+void cbd_log_set_level(int level);
+int cbd_log_level_from_name(const char *name); /* -1 if unknown */
+int cbd_log_enabled(int level);
+void cbd_log(int level, const char *fmt, ...) CBD_PRINTF(2, 3);
+
+/* Wall clock in seconds since the epoch, and a monotonic clock. */
+double cbd_now(void);
+double cbd_mono(void);
+/* RFC 3339 UTC with milliseconds ("2024-05-01T12:00:00.123Z"). */
+void cbd_rfc3339(double t, char out[32]);
+
+/* ------------------------------------------------------------- config.c */
+
+typedef struct cbd_config {
+    char listen_host[64];   /* IPv4 dotted quad */
+    int port;               /* 0 = pick a free port */
+    char data_dir[1024];
+    int workers;            /* bind job workers */
+    int request_workers;    /* offloaded request work (parse, deform) */
+    int http_threads;       /* libmicrohttpd thread pool */
+    size_t max_body;        /* bytes of one request body */
+    size_t max_vertices;    /* model mesh vertices */
+    size_t max_cage_vertices;
+    size_t max_queue;       /* queued (not running) bind jobs */
+    size_t max_deform;      /* points x frames of one synchronous deform */
+    int log_level;
+    char openapi[1024];     /* path of openapi.yaml; "" = search */
+    char engine[16];        /* "auto" | "cpu" | "opencl" */
+    int quiet;              /* do not print the "listening on" line */
+} cbd_config;
+
+void cbd_config_defaults(cbd_config *c);
+/* Sets one key (flag name without dashes). 0 on success, else -1 and msg. */
+int cbd_config_set(cbd_config *c, const char *key, const char *value,
+                   char *msg, size_t cap);
+int cbd_config_load_file(cbd_config *c, const char *path, char *msg,
+                         size_t cap);
+/* Parses argv. Returns 0 to run, 1 when --help was printed, -1 on error. */
+int cbd_config_parse_args(cbd_config *c, int argc, char **argv, char *msg,
+                          size_t cap);
+void cbd_config_usage(FILE *f);
+
+/* -------------------------------------------------------------- store.c */
+
+typedef struct cbd_store cbd_store;
+
+typedef struct cbd_job_row {
+    char id[48];
+    long long seq;
+    char binding[72];
+    char mesh[72];
+    char cage[72];
+    char method[16];
+    char precision[8];
+    char *params;      /* canonical JSON text, malloc'ed */
+    char state[16];    /* queued | running | succeeded | failed | canceled */
+    char stage[32];
+    long long done, total;
+    double created, started, finished; /* 0 = unset */
+    char device[64];
+    char *error;       /* problem JSON text or NULL, malloc'ed */
+} cbd_job_row;
+
+void cbd_job_row_free(cbd_job_row *r);
+
+int cbd_store_open(const char *dir, cbd_store **out, char *msg, size_t cap);
+void cbd_store_close(cbd_store *s);
+const char *cbd_store_dir(const cbd_store *s);
+
+/* Blob path for "sha256:<hex>" into out. */
+void cbd_store_blob_path(const cbd_store *s, const char *id, char *out,
+                         size_t cap);
+/* A fresh temp file path under DIR/tmp; fd returned (or -1). */
+int cbd_store_temp(const cbd_store *s, char *path, size_t cap);
+/* fsyncs the temp file, renames it to the blob of id (or drops it when the
+ * blob already exists) and records the size. 0 on success. */
+int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id,
+                          long long size);
+long long cbd_store_bytes(cbd_store *s);
+
+/* table is "meshes" or "cages" (never user input). summary is JSON text.
+ * get returns 1 found (fills *summary, *ctype malloc'ed, either may be NULL),
+ * 0 absent, -1 error. */
+int cbd_store_object_get(cbd_store *s, const char *table, const char *id,
+                         char **summary, char **ctype);
+int cbd_store_object_put(cbd_store *s, const char *table, const char *id,
+                         const char *ctype, const char *summary);
+/* 0 deleted, 1 absent, 2 referenced (by a binding or an unfinished job;
+ * *by gets the referencing id), -1 error. */
+int cbd_store_object_delete(cbd_store *s, const char *table, const char *id,
+                            char by[72]);
+
+typedef struct cbd_binding_row {
+    char id[72];
+    char mesh[72], cage[72];
+    char weights[72];       /* blob id of the f64 .npy */
+    long long npoints, ncols, nphi, npsi, data_offset;
+    char *meta;             /* JSON text, malloc'ed */
+} cbd_binding_row;
+
+int cbd_store_binding_get(cbd_store *s, const char *id, cbd_binding_row *out);
+int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *row);
+/* 0 deleted (with its weights blob), 1 absent, -1 error. */
+int cbd_store_binding_delete(cbd_store *s, const char *id);
+void cbd_binding_row_free(cbd_binding_row *r);
+
+int cbd_store_job_insert(cbd_store *s, const cbd_job_row *j);
+int cbd_store_job_get(cbd_store *s, const char *id, cbd_job_row *out);
+/* The newest job of a binding (1 found, 0 none, -1 error). */
+int cbd_store_job_latest_for_binding(cbd_store *s, const char *binding,
+                                     cbd_job_row *out);
+/* Updates state-related columns from j (state, stage, done, total, started,
+ * finished, device, error). */
+int cbd_store_job_update(cbd_store *s, const cbd_job_row *j);
+/* Jobs ordered by seq after the job `after` (NULL = from the start).
+ * *rows malloc'ed array of *n rows; *more set when more exist. */
+int cbd_store_job_list(cbd_store *s, const char *after, int limit,
+                       cbd_job_row **rows, int *n, int *more);
+/* Running jobs become queued; ids of all queued jobs (by seq) returned. */
+int cbd_store_jobs_recover(cbd_store *s, char (**ids)[48], int *n);
+
+/* Maps a whole file read-only (size 0 gives a non-NULL dummy). 0 on success. */
+int cbd_map_file(const char *path, void **data, size_t *size);
+void cbd_unmap_file(void *data, size_t size);
+
+/* ------------------------------------------------------------- engine.c */
+
+/* The daemon's only contact with computation. Each worker thread owns one
+ * engine; an engine is never shared between threads. */
+typedef struct cbd_engine cbd_engine;
+
+typedef enum cbd_precision { CBD_FP64 = 0, CBD_FP32 = 1 } cbd_precision;
+
+/* pref: "auto" | "cpu" | "opencl"; cache_dir for compiled programs (NULL:
+ * the engine's default). */
+cbd_engine *cbd_engine_create(const char *pref, const char *cache_dir);
+void cbd_engine_free(cbd_engine *e);
+/* What bind(precision) would run on, e.g. "cpu-fp64". */
+const char *cbd_engine_device(const cbd_engine *e, cbd_precision p);
+/* What the last cbd_engine_bind actually ran on (after any CPU fallback). */
+const char *cbd_engine_last_device(const cbd_engine *e);
+cb_result cbd_engine_bind(cbd_engine *e, const cb_mesh *cage,
+                          const double *pts, size_t npts, cb_method method,
+                          cbd_precision prec, double tol_rel,
+                          cb_progress_fn progress, void *user,
+                          cb_weights *out, cb_error *err);
+cb_result cbd_engine_deform(cbd_engine *e, const cb_weights *w,
+                            const cb_mesh *rest_cage, const double *deformed,
+                            size_t nframes, double *out, cb_error *err);
+/* JSON array text of the devices this build can use (malloc'ed). */
+char *cbd_engine_devices_json(const char *pref);
+
+/* --------------------------------------------------------------- pool.c */
+
+typedef struct cbd_pool cbd_pool;
+typedef void (*cbd_task_fn)(void *arg, cbd_engine *eng);
+
+cbd_pool *cbd_pool_create(int nthreads, const char *engine_pref);
+/* 0 when queued. */
+int cbd_pool_submit(cbd_pool *p, cbd_task_fn fn, void *arg);
+/* Runs every queued task, then joins the threads. */
+void cbd_pool_destroy(cbd_pool *p);
+
+/* --------------------------------------------------------------- jobs.c */
+
+typedef struct cbd_jobs cbd_jobs;
+
+typedef struct cbd_jobs_limits {
+    size_t max_vertices, max_cage_vertices, max_queue;
+} cbd_jobs_limits;
+
+/* Duration observer (metrics); called by workers when a job ends. */
+typedef void (*cbd_job_done_fn)(void *user, const char *state, double secs);
+
+cbd_jobs *cbd_jobs_start(cbd_store *store, int workers, const char *engine,
+                         const cbd_jobs_limits *lim, cbd_job_done_fn done,
+                         void *done_user);
+/* Stops workers; running jobs are interrupted and stay queued for the next
+ * start. */
+void cbd_jobs_stop(cbd_jobs *j);
+/* Asks running jobs to stop at their next progress step (they stay queued)
+ * and idle workers to exit; cbd_jobs_stop then joins them. */
+void cbd_jobs_interrupt(cbd_jobs *j);
+int cbd_jobs_ready(cbd_jobs *j);
+size_t cbd_jobs_queue_length(cbd_jobs *j);
+
+enum { CBD_SUBMIT_NEW = 0, CBD_SUBMIT_EXISTING, CBD_SUBMIT_DONE,
+       CBD_SUBMIT_FULL, CBD_SUBMIT_ERROR };
+/* Creates (or finds) the job of a binding. j holds the request fields
+ * (binding, mesh, cage, method, precision, params); on return *out is the
+ * job row (NEW, EXISTING, DONE: the succeeded job). */
+int cbd_jobs_submit(cbd_jobs *jobs, const cbd_job_row *req, cbd_job_row *out);
+/* Overlays live progress on a row read from the store. */
+void cbd_jobs_overlay(cbd_jobs *jobs, cbd_job_row *row, int *cancel_requested);
+/* 0 canceled now (queued), 1 cancel requested (running), 2 already
+ * finished, -1 unknown job / error. */
+int cbd_jobs_cancel(cbd_jobs *jobs, const char *id);
+
+/* Reads a stored mesh or cage (a cage is validated again, which orients it
+ * exactly as at upload). max_vertices 0 = no limit. */
+cb_result cbd_load_mesh(cbd_store *s, const char *id, int is_cage,
+                        size_t max_vertices, cb_mesh *out, cb_error *err);
+/* A fresh job id ("job-" and 24 hex digits). */
+void cbd_new_job_id(char out[48]);
+
+/* --------------------------------------------------------------- http.c */
+
+typedef struct cbd_server cbd_server;
+
+int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg,
+                     size_t cap);
+int cbd_server_port(const cbd_server *s);
+int cbd_server_ready(cbd_server *s);
+void cbd_server_stop(cbd_server *s);
+
+/* A request as handlers see it: copied out of libmicrohttpd on the first
+ * callback so that offloaded handlers may run on another thread. */
+#define CBD_MAX_KV 16
+typedef struct cbd_kv { char *key, *value; } cbd_kv;
+
+typedef struct cbd_request {
+    cbd_server *srv;
+    unsigned long long rid;
+    char method[16];
+    char *path;
+    char *params[4];       /* {x} captures in pattern order */
+    int nparams;
+    cbd_kv query[CBD_MAX_KV];
+    int nquery;
+    char *content_type, *if_none_match, *accept_encoding;
+    /* Body (routes with a body limit): a temp file, its size and hash. */
+    char body_path[1100];
+    long long body_size;
+    char body_id[72];
+} cbd_request;
+
+#define CBD_MAX_HDR 8
+typedef struct cbd_reply {
+    int status;
+    char ctype[96];
+    char *body;            /* malloc'ed */
+    size_t len;
+    void *stream;          /* a prebuilt struct MHD_Response * (weights) */
+    int nhdr;
+    char hname[CBD_MAX_HDR][32];
+    char hvalue[CBD_MAX_HDR][224];
+} cbd_reply;
+
+typedef void (*cbd_handler_fn)(cbd_request *rq, cbd_reply *rp,
+                               cbd_engine *eng);
+
+enum { CBD_ROUTE_OFFLOAD = 1 };
+typedef struct cbd_route {
+    const char *method;
+    const char *pattern;   /* "/v1/meshes/{id}" */
+    cbd_handler_fn fn;
+    size_t body_limit;     /* 0: no body; SIZE_MAX: the configured max_body */
+    int flags;
+} cbd_route;
+
+const cbd_route *cbd_routes(size_t *n);
+
+const char *cbd_query(const cbd_request *rq, const char *key);
+void cbd_reply_header(cbd_reply *rp, const char *name, const char *fmt, ...)
+    CBD_PRINTF(3, 4);
+/* Takes ownership of body (malloc'ed). */
+void cbd_reply_body(cbd_reply *rp, int status, const char *ctype, char *body,
+                    size_t len);
+/* RFC 9457 problem; slug names the type ("urn:cagebind:problem:<slug>"). */
+void cbd_reply_problem(cbd_reply *rp, const cbd_request *rq, int status,
+                       const char *slug, const char *fmt, ...)
+    CBD_PRINTF(5, 6);
+/* Problem object text (malloc'ed) for job errors and replies. */
+char *cbd_problem_text(int status, const char *slug, const char *detail,
+                       const char *instance);
+/* 1 when If-None-Match matches etag (an id, unquoted). */
+int cbd_etag_matches(const cbd_request *rq, const char *etag);
+
+/* Accessors for handlers. */
+cbd_store *cbd_server_store(cbd_server *s);
+cbd_jobs *cbd_server_jobs(cbd_server *s);
+const cbd_config *cbd_server_config(cbd_server *s);
+char *cbd_server_metrics_text(cbd_server *s);
+const char *cbd_server_openapi(cbd_server *s); /* NULL when not found */
+
+#endif

@@ -1,0 +1,746 @@
+/* libmicrohttpd plumbing. Routing is table-driven (api.c: method, pattern,
+ * handler, body limit, flags). Request state is allocated on the first
+ * callback, bodies are streamed chunk by chunk into a temp file while being
+ * hashed, the answer is queued on the last call and everything is released
+ * in the completion callback. Handlers flagged CBD_ROUTE_OFFLOAD (parsing
+ * uploads, deforming) run on the request pool: the connection is suspended
+ * and resumed when the handler is done, so no computation ever happens on a
+ * libmicrohttpd thread. */
+#include "cbd.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <jansson.h>
+#include <microhttpd.h>
+#include <netinet/in.h>
+#include <openssl/evp.h>
+#include <stdarg.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#define MAX_STATUS_SLOTS 24
+#define NBUCKETS 10
+static const double job_buckets[NBUCKETS] = {0.01, 0.05, 0.1, 0.5, 1, 5, 10, 60, 300, 1800};
+
+typedef struct status_count { int status; unsigned long long n; } status_count;
+
+struct cbd_server {
+    cbd_config cfg;
+    cbd_store *store;
+    cbd_jobs *jobs;
+    cbd_pool *pool;
+    struct MHD_Daemon *mhd;
+    int port;
+    char *openapi;
+    pthread_mutex_t pool_mu;     /* guards pool against stop */
+    int stopping;
+    atomic_ullong next_rid;
+    /* Metrics, under metrics_mu. */
+    pthread_mutex_t metrics_mu;
+    size_t nroutes;
+    status_count (*counts)[MAX_STATUS_SLOTS]; /* nroutes + 1 (unmatched) */
+    unsigned long long job_bucket[NBUCKETS + 1];
+    double job_sum;
+    unsigned long long job_count;
+    unsigned long long job_states[3]; /* succeeded, failed, canceled */
+};
+
+typedef struct conn_state {
+    cbd_server *srv;
+    struct MHD_Connection *conn;
+    const cbd_route *route;
+    size_t route_index;
+    cbd_request rq;
+    cbd_reply rp;
+    double t0;
+    int fd;
+    EVP_MD_CTX *md;
+    size_t limit;
+    int has_body;
+    int too_large;
+    int write_failed;
+    int phase; /* 0 collecting, 1 offloaded, 2 reply ready, 3 queued */
+} conn_state;
+
+cbd_store *cbd_server_store(cbd_server *s) { return s->store; }
+cbd_jobs *cbd_server_jobs(cbd_server *s) { return s->jobs; }
+const cbd_config *cbd_server_config(cbd_server *s) { return &s->cfg; }
+int cbd_server_port(const cbd_server *s) { return s->port; }
+
+int cbd_server_ready(cbd_server *s)
+{
+    return s->jobs && cbd_jobs_ready(s->jobs);
+}
+
+/* ---------------------------------------------------------------- replies */
+
+void cbd_reply_header(cbd_reply *rp, const char *name, const char *fmt, ...)
+{
+    if (rp->nhdr >= CBD_MAX_HDR)
+        return;
+    snprintf(rp->hname[rp->nhdr], sizeof rp->hname[0], "%s", name);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(rp->hvalue[rp->nhdr], sizeof rp->hvalue[0], fmt, ap);
+    va_end(ap);
+    rp->nhdr++;
+}
+
+void cbd_reply_body(cbd_reply *rp, int status, const char *ctype, char *body, size_t len)
+{
+    free(rp->body);
+    rp->status = status;
+    snprintf(rp->ctype, sizeof rp->ctype, "%s", ctype ? ctype : "");
+    rp->body = body;
+    rp->len = len;
+}
+
+char *cbd_problem_text(int status, const char *slug, const char *detail, const char *instance)
+{
+    char type[128];
+    snprintf(type, sizeof type, "urn:cagebind:problem:%s", slug);
+    const char *title = MHD_get_reason_phrase_for((unsigned)status);
+    json_t *o = json_pack("{s:s, s:s, s:i, s:s, s:s}", "type", type, "title",
+                          title && *title ? title : "Error", "status", status, "detail",
+                          detail ? detail : "", "instance", instance ? instance : "");
+    char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
+    json_decref(o);
+    return s;
+}
+
+void cbd_reply_problem(cbd_reply *rp, const cbd_request *rq, int status, const char *slug,
+                       const char *fmt, ...)
+{
+    char detail[1500];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(detail, sizeof detail, fmt, ap);
+    va_end(ap);
+    char *t = cbd_problem_text(status, slug, detail, rq ? rq->path : "");
+    json_t *o = t ? json_loads(t, 0, NULL) : NULL;
+    free(t);
+    if (o && rq)
+        json_object_set_new(o, "request_id", json_sprintf("req-%llu", rq->rid));
+    char *body = o ? json_dumps(o, JSON_COMPACT) : NULL;
+    json_decref(o);
+    cbd_reply_body(rp, status, "application/problem+json", body, body ? strlen(body) : 0);
+}
+
+const char *cbd_query(const cbd_request *rq, const char *key)
+{
+    for (int i = 0; i < rq->nquery; i++)
+        if (strcmp(rq->query[i].key, key) == 0)
+            return rq->query[i].value ? rq->query[i].value : "";
+    return NULL;
+}
+
+int cbd_etag_matches(const cbd_request *rq, const char *etag)
+{
+    const char *h = rq->if_none_match;
+    if (!h)
+        return 0;
+    size_t el = strlen(etag);
+    /* A list of entity tags, quoted or not, possibly weak (W/). */
+    while (*h) {
+        while (*h == ' ' || *h == ',' || *h == '\t')
+            h++;
+        if (*h == '*')
+            return 1;
+        if (h[0] == 'W' && h[1] == '/')
+            h += 2;
+        int quoted = *h == '"';
+        if (quoted)
+            h++;
+        const char *end = h;
+        while (*end && *end != (quoted ? '"' : ','))
+            end++;
+        if ((size_t)(end - h) == el && strncmp(h, etag, el) == 0)
+            return 1;
+        h = *end ? end + 1 : end;
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------- metrics */
+
+static void metrics_count(cbd_server *s, size_t route, int status)
+{
+    pthread_mutex_lock(&s->metrics_mu);
+    status_count *row = s->counts[route];
+    for (int i = 0; i < MAX_STATUS_SLOTS; i++)
+        if (row[i].status == status || row[i].status == 0) {
+            row[i].status = status;
+            row[i].n++;
+            break;
+        }
+    pthread_mutex_unlock(&s->metrics_mu);
+}
+
+static void on_job_done(void *user, const char *state, double secs)
+{
+    cbd_server *s = user;
+    pthread_mutex_lock(&s->metrics_mu);
+    int b = 0;
+    while (b < NBUCKETS && secs > job_buckets[b])
+        b++;
+    s->job_bucket[b]++;
+    s->job_sum += secs;
+    s->job_count++;
+    int k = strcmp(state, "succeeded") == 0 ? 0 : strcmp(state, "failed") == 0 ? 1 : 2;
+    s->job_states[k]++;
+    pthread_mutex_unlock(&s->metrics_mu);
+}
+
+typedef struct sbuf { char *p; size_t len, cap; int oom; } sbuf;
+
+static void sb_printf(sbuf *b, const char *fmt, ...) CBD_PRINTF(2, 3);
+static void sb_printf(sbuf *b, const char *fmt, ...)
+{
+    if (b->oom)
+        return;
+    for (;;) {
+        va_list ap;
+        va_start(ap, fmt);
+        int n = vsnprintf(b->p ? b->p + b->len : NULL, b->p ? b->cap - b->len : 0, fmt, ap);
+        va_end(ap);
+        if (n < 0) {
+            b->oom = 1;
+            return;
+        }
+        if (b->p && b->len + (size_t)n < b->cap) {
+            b->len += (size_t)n;
+            return;
+        }
+        size_t cap = (b->cap ? b->cap * 2 : 4096) + (size_t)n;
+        char *p = realloc(b->p, cap);
+        if (!p) {
+            b->oom = 1;
+            return;
+        }
+        b->p = p;
+        b->cap = cap;
+    }
+}
+
+char *cbd_server_metrics_text(cbd_server *s)
+{
+    size_t n;
+    const cbd_route *routes = cbd_routes(&n);
+    sbuf b = {0};
+    sb_printf(&b, "# HELP cagebind_http_requests_total HTTP requests by route and status.\n"
+                  "# TYPE cagebind_http_requests_total counter\n");
+    pthread_mutex_lock(&s->metrics_mu);
+    for (size_t r = 0; r <= n; r++)
+        for (int i = 0; i < MAX_STATUS_SLOTS && s->counts[r][i].status; i++)
+            sb_printf(&b, "cagebind_http_requests_total{route=\"%s %s\",status=\"%d\"} %llu\n",
+                      r < n ? routes[r].method : "ANY", r < n ? routes[r].pattern : "unmatched",
+                      s->counts[r][i].status, s->counts[r][i].n);
+    sb_printf(&b, "# HELP cagebind_job_duration_seconds Bind job run time (finished jobs).\n"
+                  "# TYPE cagebind_job_duration_seconds histogram\n");
+    unsigned long long cum = 0;
+    for (int i = 0; i < NBUCKETS; i++) {
+        cum += s->job_bucket[i];
+        sb_printf(&b, "cagebind_job_duration_seconds_bucket{le=\"%g\"} %llu\n", job_buckets[i], cum);
+    }
+    cum += s->job_bucket[NBUCKETS];
+    sb_printf(&b, "cagebind_job_duration_seconds_bucket{le=\"+Inf\"} %llu\n", cum);
+    sb_printf(&b, "cagebind_job_duration_seconds_sum %.6f\ncagebind_job_duration_seconds_count %llu\n",
+              s->job_sum, s->job_count);
+    sb_printf(&b, "# HELP cagebind_jobs_total Finished bind jobs by final state.\n"
+                  "# TYPE cagebind_jobs_total counter\n"
+                  "cagebind_jobs_total{state=\"succeeded\"} %llu\n"
+                  "cagebind_jobs_total{state=\"failed\"} %llu\n"
+                  "cagebind_jobs_total{state=\"canceled\"} %llu\n",
+              s->job_states[0], s->job_states[1], s->job_states[2]);
+    pthread_mutex_unlock(&s->metrics_mu);
+    sb_printf(&b, "# HELP cagebind_queue_length Bind jobs waiting for a worker.\n"
+                  "# TYPE cagebind_queue_length gauge\ncagebind_queue_length %zu\n",
+              cbd_jobs_queue_length(s->jobs));
+    sb_printf(&b, "# HELP cagebind_store_bytes Bytes of stored blobs.\n"
+                  "# TYPE cagebind_store_bytes gauge\ncagebind_store_bytes %lld\n",
+              cbd_store_bytes(s->store));
+    sb_printf(&b, "# HELP cagebind_ready 1 once the workers are warmed up.\n"
+                  "# TYPE cagebind_ready gauge\ncagebind_ready %d\n", cbd_server_ready(s));
+    if (b.oom) {
+        free(b.p);
+        return NULL;
+    }
+    return b.p;
+}
+
+/* ---------------------------------------------------------------- routing */
+
+/* Matches "/v1/meshes/{id}" against a path; captures point into path_copy. */
+static int route_match(const char *pattern, char *path, char **caps, int *ncaps)
+{
+    *ncaps = 0;
+    const char *p = pattern;
+    char *q = path;
+    while (*p && *q) {
+        if (*p == '{') {
+            const char *pe = strchr(p, '}');
+            char *qe = strchr(q, '/');
+            if (!pe)
+                return 0;
+            size_t len = qe ? (size_t)(qe - q) : strlen(q);
+            if (len == 0 || *ncaps >= 4)
+                return 0;
+            caps[(*ncaps)++] = q;
+            p = pe + 1;
+            q += len;
+            continue;
+        }
+        if (*p != *q)
+            return 0;
+        p++;
+        q++;
+    }
+    return *p == 0 && *q == 0;
+}
+
+/* Finds the route of (method, path). Returns the index, or -1 with *allow
+ * listing the methods of the path (405) or empty (404). */
+static long find_route(const char *method, const char *path, char *allow, size_t cap,
+                       char **params, int *nparams, char *scratch, size_t scap)
+{
+    size_t n;
+    const cbd_route *routes = cbd_routes(&n);
+    allow[0] = 0;
+    for (size_t i = 0; i < n; i++) {
+        char *caps[4];
+        int nc;
+        snprintf(scratch, scap, "%s", path);
+        if (!route_match(routes[i].pattern, scratch, caps, &nc))
+            continue;
+        if (strcmp(routes[i].method, method) == 0) {
+            /* Captures end at '/', which route_match left in place. */
+            for (int k = 0; k < nc; k++) {
+                char *e = strchr(caps[k], '/');
+                size_t len = e ? (size_t)(e - caps[k]) : strlen(caps[k]);
+                params[k] = strndup(caps[k], len);
+            }
+            *nparams = nc;
+            return (long)i;
+        }
+        if (!strstr(allow, routes[i].method)) {
+            size_t l = strlen(allow);
+            snprintf(allow + l, cap - l, "%s%s", l ? ", " : "", routes[i].method);
+        }
+    }
+    return -1;
+}
+
+/* ------------------------------------------------------------ connections */
+
+static enum MHD_Result copy_arg(void *cls, enum MHD_ValueKind kind, const char *key,
+                                const char *value)
+{
+    cbd_request *rq = cls;
+    (void)kind;
+    if (rq->nquery >= CBD_MAX_KV)
+        return MHD_NO;
+    rq->query[rq->nquery].key = strdup(key);
+    rq->query[rq->nquery].value = value ? strdup(value) : NULL;
+    rq->nquery++;
+    return MHD_YES;
+}
+
+static char *header_dup(struct MHD_Connection *c, const char *name)
+{
+    const char *v = MHD_lookup_connection_value(c, MHD_HEADER_KIND, name);
+    return v ? strdup(v) : NULL;
+}
+
+static void state_free(conn_state *st)
+{
+    if (!st)
+        return;
+    if (st->fd >= 0)
+        close(st->fd);
+    if (st->rq.body_path[0])
+        unlink(st->rq.body_path);
+    EVP_MD_CTX_free(st->md);
+    free(st->rq.path);
+    for (int i = 0; i < st->rq.nparams; i++)
+        free(st->rq.params[i]);
+    for (int i = 0; i < st->rq.nquery; i++) {
+        free(st->rq.query[i].key);
+        free(st->rq.query[i].value);
+    }
+    free(st->rq.content_type);
+    free(st->rq.if_none_match);
+    free(st->rq.accept_encoding);
+    free(st->rp.body);
+    if (st->rp.stream)
+        MHD_destroy_response(st->rp.stream);
+    free(st);
+}
+
+static enum MHD_Result queue_reply(conn_state *st)
+{
+    cbd_reply *rp = &st->rp;
+    struct MHD_Response *resp = rp->stream;
+    rp->stream = NULL;
+    if (!resp) {
+        resp = MHD_create_response_from_buffer(rp->len, rp->body ? rp->body : (void *)"",
+                                               rp->body ? MHD_RESPMEM_MUST_FREE
+                                                        : MHD_RESPMEM_PERSISTENT);
+        if (resp)
+            rp->body = NULL;
+    }
+    if (!resp)
+        return MHD_NO;
+    if (rp->ctype[0])
+        MHD_add_response_header(resp, MHD_HTTP_HEADER_CONTENT_TYPE, rp->ctype);
+    char rid[32];
+    snprintf(rid, sizeof rid, "req-%llu", st->rq.rid);
+    MHD_add_response_header(resp, "X-Request-Id", rid);
+    for (int i = 0; i < rp->nhdr; i++)
+        MHD_add_response_header(resp, rp->hname[i], rp->hvalue[i]);
+    enum MHD_Result r = MHD_queue_response(st->conn, (unsigned)rp->status, resp);
+    MHD_destroy_response(resp);
+    st->phase = 3;
+    return r;
+}
+
+static void run_offloaded(void *arg, cbd_engine *eng)
+{
+    conn_state *st = arg;
+    st->route->fn(&st->rq, &st->rp, eng);
+    st->phase = 2;
+    MHD_resume_connection(st->conn);
+}
+
+static void finish_body(conn_state *st)
+{
+    if (!st->has_body)
+        return;
+    unsigned char md[32];
+    unsigned mdlen = 0;
+    if (st->fd >= 0) {
+        if (close(st->fd))
+            st->write_failed = 1;
+        st->fd = -1;
+    }
+    if (st->md && EVP_DigestFinal_ex(st->md, md, &mdlen) == 1) {
+        int n = snprintf(st->rq.body_id, sizeof st->rq.body_id, "sha256:");
+        for (unsigned i = 0; i < mdlen; i++)
+            n += snprintf(st->rq.body_id + n, sizeof st->rq.body_id - (size_t)n, "%02x", md[i]);
+    }
+}
+
+static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const char *url,
+                                  const char *method, const char *version,
+                                  const char *upload_data, size_t *upload_size, void **con_cls)
+{
+    cbd_server *srv = cls;
+    conn_state *st = *con_cls;
+    (void)version;
+    if (!st) {
+        st = calloc(1, sizeof *st);
+        if (!st)
+            return MHD_NO;
+        st->fd = -1;
+        st->srv = srv;
+        st->conn = conn;
+        st->t0 = cbd_mono();
+        st->rq.srv = srv;
+        st->rq.rid = atomic_fetch_add(&srv->next_rid, 1) + 1;
+        snprintf(st->rq.method, sizeof st->rq.method, "%s", method);
+        st->rq.path = strdup(url);
+        st->route_index = srv->nroutes; /* unmatched until found */
+        *con_cls = st;
+        if (!st->rq.path)
+            return MHD_NO;
+        MHD_get_connection_values(conn, MHD_GET_ARGUMENT_KIND, copy_arg, &st->rq);
+        st->rq.content_type = header_dup(conn, MHD_HTTP_HEADER_CONTENT_TYPE);
+        st->rq.if_none_match = header_dup(conn, MHD_HTTP_HEADER_IF_NONE_MATCH);
+        st->rq.accept_encoding = header_dup(conn, MHD_HTTP_HEADER_ACCEPT_ENCODING);
+
+        char allow[128], scratch[2048];
+        if (strlen(url) >= sizeof scratch) {
+            cbd_reply_problem(&st->rp, &st->rq, 414, "uri-too-long", "the path has %zu bytes, at most %zu are accepted",
+                              strlen(url), sizeof scratch - 1);
+            st->phase = 2;
+            return MHD_YES;
+        }
+        long ri = find_route(method, url, allow, sizeof allow, st->rq.params, &st->rq.nparams,
+                             scratch, sizeof scratch);
+        if (ri < 0) {
+            if (allow[0]) {
+                cbd_reply_problem(&st->rp, &st->rq, 405, "method-not-allowed",
+                                  "%s is not allowed on %s; allowed: %s", method, url, allow);
+                cbd_reply_header(&st->rp, MHD_HTTP_HEADER_ALLOW, "%s", allow);
+            } else {
+                cbd_reply_problem(&st->rp, &st->rq, 404, "not-found", "no route for %s %s", method, url);
+            }
+            st->phase = 2;
+            return MHD_YES;
+        }
+        size_t nr;
+        st->route = &cbd_routes(&nr)[ri];
+        st->route_index = (size_t)ri;
+        st->limit = st->route->body_limit == SIZE_MAX ? srv->cfg.max_body : st->route->body_limit;
+        if (st->route->body_limit) {
+            st->has_body = 1;
+            const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND,
+                                                         MHD_HTTP_HEADER_CONTENT_LENGTH);
+            const char *expect = MHD_lookup_connection_value(conn, MHD_HEADER_KIND,
+                                                             MHD_HTTP_HEADER_EXPECT);
+            if (cl && strtoull(cl, NULL, 10) > st->limit) {
+                st->too_large = 1;
+                /* Refuse before the body is sent when the client waits for
+                 * 100-continue; otherwise read and drop it so the client
+                 * sees the answer rather than a reset. */
+                if (expect && strcasecmp(expect, "100-continue") == 0) {
+                    cbd_reply_problem(&st->rp, &st->rq, 413, "payload-too-large",
+                                      "the body has %s bytes; this route accepts at most %zu "
+                                      "(--max-body)", cl, st->limit);
+                    st->phase = 2;
+                    return queue_reply(st);
+                }
+                return MHD_YES;
+            }
+            st->fd = cbd_store_temp(srv->store, st->rq.body_path, sizeof st->rq.body_path);
+            st->md = EVP_MD_CTX_new();
+            if (st->fd < 0 || !st->md || EVP_DigestInit_ex(st->md, EVP_sha256(), NULL) != 1) {
+                cbd_log(CBD_LOG_ERROR, "msg=\"cannot create upload temp file\" error=\"%s\"",
+                        strerror(errno));
+                if (st->fd < 0)
+                    st->rq.body_path[0] = 0;
+                st->write_failed = 1;
+            }
+        }
+        return MHD_YES;
+    }
+
+    if (*upload_size) {
+        size_t n = *upload_size;
+        *upload_size = 0;
+        if (st->phase != 0 || !st->has_body || st->too_large || st->write_failed)
+            return MHD_YES; /* dropped: an answer is already decided */
+        if ((unsigned long long)st->rq.body_size + n > st->limit) {
+            st->too_large = 1;
+            close(st->fd);
+            st->fd = -1;
+            return MHD_YES;
+        }
+        const char *p = upload_data;
+        size_t left = n;
+        while (left) {
+            ssize_t w = write(st->fd, p, left);
+            if (w < 0 && errno == EINTR)
+                continue;
+            if (w <= 0) {
+                st->write_failed = 1;
+                break;
+            }
+            p += w;
+            left -= (size_t)w;
+        }
+        EVP_DigestUpdate(st->md, upload_data, n);
+        st->rq.body_size += (long long)n;
+        return MHD_YES;
+    }
+
+    /* The last call: the body is complete. */
+    if (st->phase == 3)
+        return MHD_YES;
+    if (st->phase == 2)
+        return queue_reply(st);
+    if (st->phase == 1)
+        return MHD_YES; /* spurious call while suspended */
+    finish_body(st);
+    if (st->too_large) {
+        cbd_reply_problem(&st->rp, &st->rq, 413, "payload-too-large",
+                          "the body exceeds %zu bytes, the limit of this route (--max-body)",
+                          st->limit);
+        return queue_reply(st);
+    }
+    if (st->write_failed) {
+        cbd_reply_problem(&st->rp, &st->rq, 507, "store-failed",
+                          "the upload could not be written to the data directory");
+        return queue_reply(st);
+    }
+    if (st->route->flags & CBD_ROUTE_OFFLOAD) {
+        st->phase = 1;
+        MHD_suspend_connection(conn);
+        pthread_mutex_lock(&srv->pool_mu);
+        int rc = srv->stopping || !srv->pool ? -1 : cbd_pool_submit(srv->pool, run_offloaded, st);
+        pthread_mutex_unlock(&srv->pool_mu);
+        if (rc) {
+            cbd_reply_problem(&st->rp, &st->rq, 503, "stopping", "the server is shutting down");
+            st->phase = 2;
+            MHD_resume_connection(conn);
+        }
+        return MHD_YES;
+    }
+    st->route->fn(&st->rq, &st->rp, NULL);
+    return queue_reply(st);
+}
+
+static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
+                         enum MHD_RequestTerminationCode toe)
+{
+    cbd_server *srv = cls;
+    conn_state *st = *con_cls;
+    (void)conn;
+    if (!st)
+        return;
+    int status = st->phase == 3 ? st->rp.status : 0;
+    metrics_count(srv, st->route_index, status);
+    int level = status >= 500 || status == 0 ? CBD_LOG_WARN : CBD_LOG_INFO;
+    cbd_log(level, "req=req-%llu method=%s path=%s status=%d ms=%.2f%s", st->rq.rid, st->rq.method,
+            st->rq.path ? st->rq.path : "?", status, (cbd_mono() - st->t0) * 1e3,
+            toe == MHD_REQUEST_TERMINATED_COMPLETED_OK ? "" : " aborted=1");
+    state_free(st);
+    *con_cls = NULL;
+}
+
+/* ----------------------------------------------------------- start / stop */
+
+static char *load_openapi(const cbd_config *cfg)
+{
+    char cands[4][1200];
+    int n = 0;
+    if (cfg->openapi[0]) {
+        snprintf(cands[n++], sizeof cands[0], "%s", cfg->openapi);
+    } else {
+        const char *src = getenv("CB_SOURCE_DIR");
+        if (src)
+            snprintf(cands[n++], sizeof cands[0], "%s/docs/openapi.yaml", src);
+        char exe[1024];
+        ssize_t len = readlink("/proc/self/exe", exe, sizeof exe - 1);
+        if (len > 0) {
+            exe[len] = 0;
+            char *slash = strrchr(exe, '/');
+            if (slash)
+                *slash = 0;
+            /* build/<cfg>/cagebindd or build/<cfg>/tests/test_api */
+            snprintf(cands[n++], sizeof cands[0], "%s/../../docs/openapi.yaml", exe);
+            snprintf(cands[n++], sizeof cands[0], "%s/../../../docs/openapi.yaml", exe);
+        }
+        snprintf(cands[n++], sizeof cands[0], "docs/openapi.yaml");
+    }
+    for (int i = 0; i < n; i++) {
+        FILE *f = fopen(cands[i], "rb");
+        if (!f)
+            continue;
+        char *buf = NULL;
+        if (fseek(f, 0, SEEK_END) == 0) {
+            long sz = ftell(f);
+            if (sz >= 0 && fseek(f, 0, SEEK_SET) == 0 && (buf = malloc((size_t)sz + 1))) {
+                if (fread(buf, 1, (size_t)sz, f) != (size_t)sz) {
+                    free(buf);
+                    buf = NULL;
+                } else {
+                    buf[sz] = 0;
+                }
+            }
+        }
+        fclose(f);
+        if (buf)
+            return buf;
+    }
+    cbd_log(CBD_LOG_WARN, "msg=\"openapi.yaml not found; /v1/openapi.yaml answers 404\" hint=\"--openapi FILE\"");
+    return NULL;
+}
+
+const char *cbd_server_openapi(cbd_server *s)
+{
+    return s->openapi;
+}
+
+int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t cap)
+{
+    *out = NULL;
+    cbd_server *s = calloc(1, sizeof *s);
+    if (!s) {
+        snprintf(msg, cap, "out of memory");
+        return -1;
+    }
+    s->cfg = *cfg;
+    cbd_log_set_level(cfg->log_level);
+    pthread_mutex_init(&s->pool_mu, NULL);
+    pthread_mutex_init(&s->metrics_mu, NULL);
+    cbd_routes(&s->nroutes);
+    s->counts = calloc(s->nroutes + 1, sizeof *s->counts);
+    if (!s->counts) {
+        snprintf(msg, cap, "out of memory");
+        goto fail;
+    }
+    if (cbd_store_open(cfg->data_dir, &s->store, msg, cap))
+        goto fail;
+    cbd_jobs_limits lim = {cfg->max_vertices, cfg->max_cage_vertices, cfg->max_queue};
+    s->jobs = cbd_jobs_start(s->store, cfg->workers, cfg->engine, &lim, on_job_done, s);
+    s->pool = cbd_pool_create(cfg->request_workers, cfg->engine);
+    if (!s->jobs || !s->pool) {
+        snprintf(msg, cap, "cannot start worker threads");
+        goto fail;
+    }
+    s->openapi = load_openapi(cfg);
+
+    struct sockaddr_in sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sin_family = AF_INET;
+    sa.sin_port = htons((uint16_t)cfg->port);
+    if (inet_pton(AF_INET, cfg->listen_host, &sa.sin_addr) != 1) {
+        snprintf(msg, cap, "--listen: '%s' is not an IPv4 address", cfg->listen_host);
+        goto fail;
+    }
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_ALLOW_SUSPEND_RESUME;
+    if (MHD_is_feature_supported(MHD_FEATURE_EPOLL) == MHD_YES)
+        flags |= MHD_USE_EPOLL;
+    if (cbd_log_enabled(CBD_LOG_DEBUG))
+        flags |= MHD_USE_ERROR_LOG;
+    s->mhd = MHD_start_daemon(flags, 0, NULL, NULL, on_request, s,
+                              MHD_OPTION_THREAD_POOL_SIZE, (unsigned)cfg->http_threads,
+                              MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
+                              MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
+                              MHD_OPTION_CONNECTION_TIMEOUT, 300u,
+                              MHD_OPTION_END);
+    if (!s->mhd) {
+        snprintf(msg, cap, "cannot listen on %s:%d: %s", cfg->listen_host, cfg->port,
+                 strerror(errno));
+        goto fail;
+    }
+    const union MHD_DaemonInfo *info = MHD_get_daemon_info(s->mhd, MHD_DAEMON_INFO_BIND_PORT);
+    s->port = info && info->port ? info->port : cfg->port;
+    cbd_log(CBD_LOG_INFO, "msg=\"listening\" addr=%s:%d data_dir=%s workers=%d engine=%s",
+            cfg->listen_host, s->port, cfg->data_dir, cfg->workers, cfg->engine);
+    *out = s;
+    return 0;
+fail:
+    cbd_server_stop(s);
+    return -1;
+}
+
+void cbd_server_stop(cbd_server *s)
+{
+    if (!s)
+        return;
+    /* No MHD_quiesce_daemon: with epoll and a thread pool it races with the
+     * workers' own epoll updates in 0.9.75 ("Failed to remove listen FD
+     * from epoll set" panic). Requests that arrive from here on get 503 for
+     * offloaded routes. */
+    cbd_jobs_interrupt(s->jobs); /* running binds stop within one chunk */
+    /* Offloaded requests finish and resume their connections; afterwards no
+     * connection is suspended, which MHD_stop_daemon requires. */
+    pthread_mutex_lock(&s->pool_mu);
+    s->stopping = 1;
+    pthread_mutex_unlock(&s->pool_mu);
+    cbd_pool_destroy(s->pool);
+    s->pool = NULL;
+    if (s->mhd)
+        MHD_stop_daemon(s->mhd);
+    cbd_jobs_stop(s->jobs);
+    cbd_store_close(s->store);
+    free(s->openapi);
+    free(s->counts);
+    pthread_mutex_destroy(&s->pool_mu);
+    pthread_mutex_destroy(&s->metrics_mu);
+    free(s);
+}

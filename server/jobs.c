@@ -1,0 +1,545 @@
+/* Bind jobs: a FIFO of job ids served by worker threads, each owning an
+ * engine. The store is the truth (state, timestamps, errors); live progress
+ * and cancel flags sit in per-worker slots under one mutex. A job that is
+ * running when the daemon stops is interrupted through its progress
+ * callback and left queued, so the next start runs it again. */
+#include "cbd.h"
+
+#include <jansson.h>
+#include <openssl/evp.h>
+#include <openssl/rand.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+typedef struct slot {
+    cbd_jobs *jobs;
+    int active;
+    char id[48];
+    char stage[32];
+    long long done, total;
+    int cancel;
+    pthread_t thread;
+} slot;
+
+struct cbd_jobs {
+    cbd_store *store;
+    cbd_jobs_limits lim;
+    char engine[16];
+    cbd_job_done_fn on_done;
+    void *on_done_user;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    char (*queue)[48];
+    size_t qlen, qcap;
+    int stopping;
+    int nworkers, nready, nstarted;
+    slot *slots;
+};
+
+void cbd_new_job_id(char out[48])
+{
+    unsigned char r[12];
+    if (RAND_bytes(r, sizeof r) != 1) {
+        /* Fall back on time and address entropy; ids need uniqueness only. */
+        double t = cbd_mono() * 1e9;
+        unsigned long long x = (unsigned long long)t ^ (unsigned long long)(uintptr_t)out;
+        for (int i = 0; i < 12; i++)
+            r[i] = (unsigned char)(x >> (8 * (i % 8))) ^ (unsigned char)i;
+    }
+    int n = snprintf(out, 48, "job-");
+    for (int i = 0; i < 12; i++)
+        n += snprintf(out + n, (size_t)(48 - n), "%02x", r[i]);
+}
+
+cb_result cbd_load_mesh(cbd_store *s, const char *id, int is_cage, size_t max_vertices,
+                        cb_mesh *out, cb_error *err)
+{
+    char path[1200];
+    void *data;
+    size_t size;
+    memset(out, 0, sizeof *out);
+    cbd_store_blob_path(s, id, path, sizeof path);
+    if (cbd_map_file(path, &data, &size)) {
+        if (err) {
+            memset(err, 0, sizeof *err);
+            err->code = CB_ERR_IO;
+            snprintf(err->message, sizeof err->message, "blob of %s is missing", id);
+        }
+        return CB_ERR_IO;
+    }
+    cb_read_options ro;
+    memset(&ro, 0, sizeof ro);
+    ro.max_vertices = max_vertices;
+    cb_result r = cb_mesh_read_memory(data, size, CB_FMT_AUTO, id, &ro, out, err);
+    cbd_unmap_file(data, size);
+    if (r == CB_OK && is_cage) {
+        cb_cage_report rep;
+        r = cb_cage_check(out, NULL, &rep, err);
+        if (r != CB_OK)
+            cb_mesh_free(out);
+    }
+    return r;
+}
+
+/* ------------------------------------------------------------------ queue */
+
+static int queue_push(cbd_jobs *j, const char *id)
+{
+    if (j->qlen == j->qcap) {
+        size_t cap = j->qcap ? 2 * j->qcap : 16;
+        char (*q)[48] = realloc(j->queue, cap * sizeof *q);
+        if (!q)
+            return -1;
+        j->queue = q;
+        j->qcap = cap;
+    }
+    snprintf(j->queue[j->qlen++], 48, "%s", id);
+    return 0;
+}
+
+static int queue_remove(cbd_jobs *j, const char *id)
+{
+    for (size_t i = 0; i < j->qlen; i++)
+        if (strcmp(j->queue[i], id) == 0) {
+            memmove(j->queue[i], j->queue[i + 1], (j->qlen - i - 1) * sizeof j->queue[0]);
+            j->qlen--;
+            return 1;
+        }
+    return 0;
+}
+
+/* ----------------------------------------------------------------- worker */
+
+static int on_progress(void *user, const char *stage, size_t done, size_t total)
+{
+    slot *sl = user;
+    pthread_mutex_lock(&sl->jobs->mu);
+    snprintf(sl->stage, sizeof sl->stage, "%s", stage ? stage : "");
+    sl->done = (long long)done;
+    sl->total = (long long)total;
+    int stop = sl->cancel || sl->jobs->stopping;
+    pthread_mutex_unlock(&sl->jobs->mu);
+    return stop;
+}
+
+static void set_error(cbd_job_row *row, int status, const char *slug, const cb_error *err,
+                      const char *what)
+{
+    char detail[900];
+    char buf[800] = "";
+    if (err)
+        cb_error_format(err, buf, sizeof buf);
+    snprintf(detail, sizeof detail, "%s: %s", what, buf);
+    char inst[80];
+    snprintf(inst, sizeof inst, "/v1/jobs/%s", row->id);
+    free(row->error);
+    row->error = cbd_problem_text(status, slug, detail, inst);
+}
+
+/* Writes the weights as a little-endian f64 .npy blob, hashing on the way. */
+static int write_weights(cbd_store *store, const cb_weights *w, char id[72], long long *size,
+                         long long *data_offset)
+{
+    char tmp[1200], hdr[256];
+    size_t hlen = 0;
+    size_t shape[2] = {w->npoints, w->ncols};
+    int rc = -1;
+    unsigned char md[32];
+    unsigned mdlen = 0;
+    EVP_MD_CTX *ctx = EVP_MD_CTX_new();
+    int fd = cbd_store_temp(store, tmp, sizeof tmp);
+    FILE *f = fd >= 0 ? fdopen(fd, "wb") : NULL;
+    if (!ctx || !f || EVP_DigestInit_ex(ctx, EVP_sha256(), NULL) != 1)
+        goto cleanup;
+    if (cb_npy_header(CB_DTYPE_F64, shape, 2, hdr, sizeof hdr, &hlen) != CB_OK)
+        goto cleanup;
+    size_t nbytes = w->npoints * w->ncols * sizeof(double);
+    if (fwrite(hdr, 1, hlen, f) != hlen || fwrite(w->w, 1, nbytes, f) != nbytes)
+        goto cleanup;
+    EVP_DigestUpdate(ctx, hdr, hlen);
+    EVP_DigestUpdate(ctx, w->w, nbytes);
+    EVP_DigestFinal_ex(ctx, md, &mdlen);
+    if (fclose(f)) {
+        f = NULL;
+        goto cleanup;
+    }
+    f = NULL;
+    fd = -1;
+    int n = snprintf(id, 72, "sha256:");
+    for (unsigned i = 0; i < mdlen; i++)
+        n += snprintf(id + n, (size_t)(72 - n), "%02x", md[i]);
+    *size = (long long)(hlen + nbytes);
+    *data_offset = (long long)hlen;
+    rc = cbd_store_commit_blob(store, tmp, id, *size);
+cleanup:
+    if (f)
+        fclose(f);
+    else if (fd >= 0)
+        close(fd);
+    if (rc)
+        unlink(tmp);
+    EVP_MD_CTX_free(ctx);
+    return rc;
+}
+
+static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
+{
+    cbd_store *store = jobs->store;
+    cbd_job_row row;
+    cb_mesh mesh, cage;
+    cb_weights w;
+    cb_error err;
+    cb_quality q;
+    char *qjson = NULL;
+    json_t *params = NULL, *meta = NULL;
+    memset(&mesh, 0, sizeof mesh);
+    memset(&cage, 0, sizeof cage);
+    memset(&w, 0, sizeof w);
+    memset(&err, 0, sizeof err);
+    if (cbd_store_job_get(store, sl->id, &row) != 1)
+        return;
+    double t0 = cbd_mono();
+    if (strcmp(row.state, "queued") != 0)
+        goto cleanup;
+    cbd_precision prec = strcmp(row.precision, "fp32") == 0 ? CBD_FP32 : CBD_FP64;
+    pthread_mutex_lock(&jobs->mu);
+    int canceled = sl->cancel;
+    pthread_mutex_unlock(&jobs->mu);
+    if (canceled) {
+        snprintf(row.state, sizeof row.state, "canceled");
+        row.finished = cbd_now();
+        cbd_store_job_update(store, &row);
+        goto cleanup;
+    }
+    snprintf(row.state, sizeof row.state, "running");
+    snprintf(row.stage, sizeof row.stage, "load");
+    snprintf(row.device, sizeof row.device, "%s", cbd_engine_device(eng, prec));
+    row.started = cbd_now();
+    cbd_store_job_update(store, &row);
+    cbd_log(CBD_LOG_INFO, "msg=\"job started\" job=%s binding=%s device=\"%s\"", row.id,
+            row.binding, row.device);
+
+    cb_result r = cbd_load_mesh(store, row.mesh, 0, jobs->lim.max_vertices, &mesh, &err);
+    if (r != CB_OK) {
+        set_error(&row, 422, "mesh-unreadable", &err, "reading the mesh");
+        goto failed;
+    }
+    r = cbd_load_mesh(store, row.cage, 1, jobs->lim.max_cage_vertices, &cage, &err);
+    if (r != CB_OK) {
+        set_error(&row, 422, "cage-unreadable", &err, "reading the cage");
+        goto failed;
+    }
+    double tol_rel = 0;
+    params = json_loads(row.params ? row.params : "{}", 0, NULL);
+    json_t *tol = params ? json_object_get(params, "tol_rel") : NULL;
+    if (tol && json_is_number(tol))
+        tol_rel = json_number_value(tol);
+    cb_method method = cb_method_from_name(row.method);
+    r = cbd_engine_bind(eng, &cage, mesh.verts, mesh.nverts, method, prec, tol_rel, on_progress,
+                        sl, &w, &err);
+    snprintf(row.device, sizeof row.device, "%s", cbd_engine_last_device(eng));
+    if (r == CB_ERR_CANCELED) {
+        pthread_mutex_lock(&jobs->mu);
+        canceled = sl->cancel;
+        pthread_mutex_unlock(&jobs->mu);
+        if (canceled) {
+            snprintf(row.state, sizeof row.state, "canceled");
+            row.finished = cbd_now();
+        } else { /* daemon stopping: run again after the next start */
+            snprintf(row.state, sizeof row.state, "queued");
+            row.started = 0;
+            row.stage[0] = 0;
+            row.done = row.total = 0;
+        }
+        cbd_store_job_update(store, &row);
+        cbd_log(CBD_LOG_INFO, "msg=\"job %s\" job=%s", canceled ? "canceled" : "interrupted", row.id);
+        goto cleanup;
+    }
+    if (r != CB_OK) {
+        set_error(&row, r == CB_ERR_NOMEM ? 507 : 500, "bind-failed", &err, "binding");
+        goto failed;
+    }
+
+    memset(&q, 0, sizeof q);
+    if (cb_quality_compute(&w, &cage, mesh.verts, mesh.nverts, &q, &err) == CB_OK)
+        qjson = cb_quality_json(&q);
+    else
+        cbd_log(CBD_LOG_WARN, "msg=\"quality failed\" job=%s error=\"%s\"", row.id, err.message);
+
+    cbd_binding_row b;
+    memset(&b, 0, sizeof b);
+    long long size = 0;
+    if (write_weights(store, &w, b.weights, &size, &b.data_offset)) {
+        memset(&err, 0, sizeof err);
+        snprintf(err.message, sizeof err.message, "cannot write the weights blob");
+        set_error(&row, 500, "store-failed", &err, "storing");
+        goto failed;
+    }
+    snprintf(b.id, sizeof b.id, "%s", row.binding);
+    snprintf(b.mesh, sizeof b.mesh, "%s", row.mesh);
+    snprintf(b.cage, sizeof b.cage, "%s", row.cage);
+    b.npoints = (long long)w.npoints;
+    b.ncols = (long long)w.ncols;
+    b.nphi = (long long)w.nphi;
+    b.npsi = (long long)w.npsi;
+    char created[32];
+    cbd_rfc3339(cbd_now(), created);
+    json_t *qobj = qjson ? json_loads(qjson, 0, NULL) : NULL;
+    meta = json_pack("{s:s, s:s, s:s, s:s, s:s, s:O, s:s, s:s, s:I, s:I, s:I, s:I, s:s,"
+                     " s:{s:s, s:s, s:I}, s:o, s:s, s:s}",
+                     "id", b.id, "mesh", b.mesh, "cage", b.cage, "method", row.method,
+                     "precision", row.precision, "params", params ? params : json_null(),
+                     "engine", CB_VERSION, "device", row.device, "points", (json_int_t)b.npoints,
+                     "columns", (json_int_t)b.ncols, "phi", (json_int_t)b.nphi,
+                     "psi", (json_int_t)b.npsi, "weights_blob", b.weights,
+                     "weights", "stored_dtype", "f64", "href", "", "bytes", (json_int_t)size,
+                     "quality", qobj ? qobj : json_null(), "created", created, "job", row.id);
+    if (meta) {
+        char href[160];
+        snprintf(href, sizeof href, "/v1/bindings/%s/weights", b.id);
+        json_object_set_new(json_object_get(meta, "weights"), "href", json_string(href));
+        b.meta = json_dumps(meta, JSON_COMPACT);
+    }
+    if (!b.meta || cbd_store_binding_put(store, &b)) {
+        free(b.meta);
+        memset(&err, 0, sizeof err);
+        snprintf(err.message, sizeof err.message, "cannot record the binding");
+        set_error(&row, 500, "store-failed", &err, "storing");
+        goto failed;
+    }
+    free(b.meta);
+    snprintf(row.state, sizeof row.state, "succeeded");
+    snprintf(row.stage, sizeof row.stage, "done");
+    row.done = row.total = (long long)mesh.nverts;
+    row.finished = cbd_now();
+    cbd_store_job_update(store, &row);
+    cbd_log(CBD_LOG_INFO, "msg=\"job succeeded\" job=%s seconds=%.3f", row.id, cbd_mono() - t0);
+    goto cleanup;
+
+failed:
+    snprintf(row.state, sizeof row.state, "failed");
+    row.finished = cbd_now();
+    cbd_store_job_update(store, &row);
+    cbd_log(CBD_LOG_WARN, "msg=\"job failed\" job=%s error=%s", row.id, row.error ? row.error : "");
+cleanup:
+    if (jobs->on_done && strcmp(row.state, "queued") != 0)
+        jobs->on_done(jobs->on_done_user, row.state, cbd_mono() - t0);
+    json_decref(meta);
+    json_decref(params);
+    free(qjson);
+    cb_weights_free(&w);
+    cb_mesh_free(&mesh);
+    cb_mesh_free(&cage);
+    cbd_job_row_free(&row);
+}
+
+static void *worker_main(void *arg)
+{
+    slot *sl = arg;
+    cbd_jobs *jobs = sl->jobs;
+    char cache[1200];
+    snprintf(cache, sizeof cache, "%s/cl-cache", cbd_store_dir(jobs->store));
+    cbd_engine *eng = cbd_engine_create(jobs->engine, cache);
+    pthread_mutex_lock(&jobs->mu);
+    jobs->nready++;
+    pthread_mutex_unlock(&jobs->mu);
+    if (!eng) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"worker has no engine (out of memory)\"");
+        return NULL;
+    }
+    for (;;) {
+        pthread_mutex_lock(&jobs->mu);
+        while (!jobs->stopping && jobs->qlen == 0)
+            pthread_cond_wait(&jobs->cv, &jobs->mu);
+        if (jobs->stopping) {
+            pthread_mutex_unlock(&jobs->mu);
+            break;
+        }
+        snprintf(sl->id, sizeof sl->id, "%s", jobs->queue[0]);
+        queue_remove(jobs, sl->id);
+        sl->active = 1;
+        sl->cancel = 0;
+        sl->stage[0] = 0;
+        sl->done = sl->total = 0;
+        pthread_mutex_unlock(&jobs->mu);
+        run_job(jobs, sl, eng);
+        pthread_mutex_lock(&jobs->mu);
+        sl->active = 0;
+        pthread_mutex_unlock(&jobs->mu);
+    }
+    cbd_engine_free(eng);
+    return NULL;
+}
+
+cbd_jobs *cbd_jobs_start(cbd_store *store, int workers, const char *engine,
+                         const cbd_jobs_limits *lim, cbd_job_done_fn done, void *done_user)
+{
+    cbd_jobs *j = calloc(1, sizeof *j);
+    char (*ids)[48] = NULL;
+    int nids = 0;
+    if (!j)
+        return NULL;
+    j->store = store;
+    j->lim = *lim;
+    snprintf(j->engine, sizeof j->engine, "%s", engine);
+    j->on_done = done;
+    j->on_done_user = done_user;
+    pthread_mutex_init(&j->mu, NULL);
+    pthread_cond_init(&j->cv, NULL);
+    j->slots = calloc((size_t)workers, sizeof *j->slots);
+    if (!j->slots || cbd_store_jobs_recover(store, &ids, &nids)) {
+        cbd_jobs_stop(j);
+        return NULL;
+    }
+    for (int i = 0; i < nids; i++)
+        if (queue_push(j, ids[i])) {
+            free(ids);
+            cbd_jobs_stop(j);
+            return NULL;
+        }
+    if (nids)
+        cbd_log(CBD_LOG_INFO, "msg=\"recovered jobs\" queued=%d", nids);
+    free(ids);
+    j->nworkers = workers;
+    for (int i = 0; i < workers; i++) {
+        j->slots[i].jobs = j;
+        if (pthread_create(&j->slots[i].thread, NULL, worker_main, &j->slots[i])) {
+            cbd_jobs_stop(j);
+            return NULL;
+        }
+        j->nstarted++;
+    }
+    return j;
+}
+
+void cbd_jobs_interrupt(cbd_jobs *j)
+{
+    if (!j)
+        return;
+    pthread_mutex_lock(&j->mu);
+    j->stopping = 1;
+    pthread_cond_broadcast(&j->cv);
+    pthread_mutex_unlock(&j->mu);
+}
+
+void cbd_jobs_stop(cbd_jobs *j)
+{
+    if (!j)
+        return;
+    pthread_mutex_lock(&j->mu);
+    j->stopping = 1;
+    pthread_cond_broadcast(&j->cv);
+    pthread_mutex_unlock(&j->mu);
+    for (int i = 0; i < j->nstarted; i++)
+        pthread_join(j->slots[i].thread, NULL);
+    free(j->slots);
+    free(j->queue);
+    pthread_cond_destroy(&j->cv);
+    pthread_mutex_destroy(&j->mu);
+    free(j);
+}
+
+int cbd_jobs_ready(cbd_jobs *j)
+{
+    pthread_mutex_lock(&j->mu);
+    int r = j->nready == j->nworkers;
+    pthread_mutex_unlock(&j->mu);
+    return r;
+}
+
+size_t cbd_jobs_queue_length(cbd_jobs *j)
+{
+    pthread_mutex_lock(&j->mu);
+    size_t n = j->qlen;
+    pthread_mutex_unlock(&j->mu);
+    return n;
+}
+
+int cbd_jobs_submit(cbd_jobs *jobs, const cbd_job_row *req, cbd_job_row *out)
+{
+    memset(out, 0, sizeof *out);
+    int rc = CBD_SUBMIT_ERROR;
+    cbd_binding_row b;
+    pthread_mutex_lock(&jobs->mu);
+    int have_job = cbd_store_job_latest_for_binding(jobs->store, req->binding, out);
+    int have_binding = cbd_store_binding_get(jobs->store, req->binding, &b);
+    cbd_binding_row_free(&b);
+    if (have_job < 0 || have_binding < 0)
+        goto done;
+    if (have_binding == 1) {
+        if (have_job == 0)
+            snprintf(out->binding, sizeof out->binding, "%s", req->binding);
+        rc = CBD_SUBMIT_DONE;
+        goto done;
+    }
+    if (have_job == 1 && (strcmp(out->state, "queued") == 0 || strcmp(out->state, "running") == 0)) {
+        rc = CBD_SUBMIT_EXISTING;
+        goto done;
+    }
+    cbd_job_row_free(out);
+    memset(out, 0, sizeof *out);
+    if (jobs->qlen >= jobs->lim.max_queue) {
+        rc = CBD_SUBMIT_FULL;
+        goto done;
+    }
+    *out = *req;
+    out->params = strdup(req->params ? req->params : "{}");
+    out->error = NULL;
+    cbd_new_job_id(out->id);
+    snprintf(out->state, sizeof out->state, "queued");
+    out->created = cbd_now();
+    if (!out->params || cbd_store_job_insert(jobs->store, out) || queue_push(jobs, out->id))
+        goto done;
+    pthread_cond_signal(&jobs->cv);
+    rc = CBD_SUBMIT_NEW;
+done:
+    pthread_mutex_unlock(&jobs->mu);
+    return rc;
+}
+
+void cbd_jobs_overlay(cbd_jobs *jobs, cbd_job_row *row, int *cancel_requested)
+{
+    *cancel_requested = 0;
+    pthread_mutex_lock(&jobs->mu);
+    for (int i = 0; i < jobs->nworkers; i++) {
+        slot *sl = &jobs->slots[i];
+        if (sl->active && strcmp(sl->id, row->id) == 0) {
+            if (strcmp(row->state, "running") == 0 && sl->total > 0) {
+                snprintf(row->stage, sizeof row->stage, "%s", sl->stage);
+                row->done = sl->done;
+                row->total = sl->total;
+            }
+            *cancel_requested = sl->cancel;
+        }
+    }
+    pthread_mutex_unlock(&jobs->mu);
+}
+
+int cbd_jobs_cancel(cbd_jobs *jobs, const char *id)
+{
+    cbd_job_row row;
+    int rc = -1;
+    pthread_mutex_lock(&jobs->mu);
+    if (cbd_store_job_get(jobs->store, id, &row) != 1)
+        goto done;
+    if (strcmp(row.state, "queued") == 0 && queue_remove(jobs, id)) {
+        snprintf(row.state, sizeof row.state, "canceled");
+        row.finished = cbd_now();
+        rc = cbd_store_job_update(jobs->store, &row) ? -1 : 0;
+        goto done;
+    }
+    if (strcmp(row.state, "queued") == 0 || strcmp(row.state, "running") == 0) {
+        for (int i = 0; i < jobs->nworkers; i++)
+            if (jobs->slots[i].active && strcmp(jobs->slots[i].id, id) == 0) {
+                jobs->slots[i].cancel = 1;
+                rc = 1;
+            }
+        goto done;
+    }
+    rc = 2;
+done:
+    pthread_mutex_unlock(&jobs->mu);
+    cbd_job_row_free(&row);
+    return rc;
+}

@@ -1,0 +1,53 @@
+/* cagebindd: parse the configuration, start the server, wait for SIGINT or
+ * SIGTERM, stop gracefully. */
+#include "cbd.h"
+
+#include <signal.h>
+#include <string.h>
+
+#if defined(__SANITIZE_ADDRESS__)
+/* LLVM inside the OpenCL stack (PoCL) replaces a worker thread's alternate
+ * signal stack; ASan then fails to unmap its own when the thread exits. */
+const char *__asan_default_options(void);
+const char *__asan_default_options(void)
+{
+    return "use_sigaltstack=0";
+}
+#endif
+
+int main(int argc, char **argv)
+{
+    cbd_config cfg;
+    char msg[1024];
+    cbd_config_defaults(&cfg);
+    int rc = cbd_config_parse_args(&cfg, argc, argv, msg, sizeof msg);
+    if (rc == 1)
+        return 0;
+    if (rc < 0) {
+        fprintf(stderr, "cagebindd: %s\n", msg);
+        return 2;
+    }
+    /* Block the stop signals in every thread; main waits for them. */
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    cbd_server *srv;
+    if (cbd_server_start(&cfg, &srv, msg, sizeof msg)) {
+        fprintf(stderr, "cagebindd: %s\n", msg);
+        return 1;
+    }
+    if (!cfg.quiet) {
+        printf("listening on http://%s:%d\n", cfg.listen_host, cbd_server_port(srv));
+        fflush(stdout);
+    }
+    int sig = 0;
+    sigwait(&set, &sig);
+    cbd_log(CBD_LOG_INFO, "msg=\"stopping\" signal=%d", sig);
+    cbd_server_stop(srv);
+    cbd_log(CBD_LOG_INFO, "msg=\"stopped\"");
+    return 0;
+}

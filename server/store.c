@@ -1,0 +1,675 @@
+/* The store: content-addressed blobs (DIR/blobs/sha256/<hex>) and a SQLite
+ * database in WAL mode (DIR/cagebind.db) with the meshes, cages, bindings
+ * and jobs tables. One connection, serialized by a mutex: every call is a
+ * short statement, so a connection per thread would buy nothing. Blobs are
+ * written to DIR/tmp, fsync'ed, then renamed, so a blob path either does not
+ * exist or holds complete content. */
+#include "cbd.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <sqlite3.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+struct cbd_store {
+    char dir[1024];
+    sqlite3 *db;
+    pthread_mutex_t mu;
+};
+
+static const char schema[] =
+    "PRAGMA journal_mode=WAL;"
+    "PRAGMA synchronous=NORMAL;"
+    "CREATE TABLE IF NOT EXISTS blobs(id TEXT PRIMARY KEY, size INTEGER NOT NULL);"
+    "CREATE TABLE IF NOT EXISTS meshes(id TEXT PRIMARY KEY, ctype TEXT,"
+    " summary TEXT NOT NULL, created REAL);"
+    "CREATE TABLE IF NOT EXISTS cages(id TEXT PRIMARY KEY, ctype TEXT,"
+    " summary TEXT NOT NULL, created REAL);"
+    "CREATE TABLE IF NOT EXISTS bindings(id TEXT PRIMARY KEY, mesh TEXT NOT NULL,"
+    " cage TEXT NOT NULL, weights TEXT NOT NULL, npoints INTEGER, ncols INTEGER,"
+    " nphi INTEGER, npsi INTEGER, data_offset INTEGER, meta TEXT NOT NULL, created REAL);"
+    "CREATE TABLE IF NOT EXISTS jobs(seq INTEGER PRIMARY KEY AUTOINCREMENT,"
+    " id TEXT UNIQUE NOT NULL, binding TEXT NOT NULL, mesh TEXT NOT NULL,"
+    " cage TEXT NOT NULL, method TEXT NOT NULL, precision TEXT NOT NULL,"
+    " params TEXT NOT NULL, state TEXT NOT NULL, stage TEXT, done INTEGER,"
+    " total INTEGER, created REAL, started REAL, finished REAL, device TEXT,"
+    " error TEXT);"
+    "CREATE INDEX IF NOT EXISTS jobs_binding ON jobs(binding);"
+    "CREATE INDEX IF NOT EXISTS bindings_mesh ON bindings(mesh);"
+    "CREATE INDEX IF NOT EXISTS bindings_cage ON bindings(cage);";
+
+static int mkdir_p(const char *path)
+{
+    char tmp[1100];
+    snprintf(tmp, sizeof tmp, "%s", path);
+    for (char *p = tmp + 1; *p; p++)
+        if (*p == '/') {
+            *p = 0;
+            if (mkdir(tmp, 0755) && errno != EEXIST)
+                return -1;
+            *p = '/';
+        }
+    if (mkdir(tmp, 0755) && errno != EEXIST)
+        return -1;
+    return 0;
+}
+
+/* Uploads interrupted by a crash leave temp files; nothing refers to them. */
+static void clean_tmp(const char *tmpdir)
+{
+    DIR *d = opendir(tmpdir);
+    if (!d)
+        return;
+    struct dirent *e;
+    char path[1600];
+    while ((e = readdir(d)))
+        if (strncmp(e->d_name, "up-", 3) == 0) {
+            snprintf(path, sizeof path, "%s/%s", tmpdir, e->d_name);
+            unlink(path);
+        }
+    closedir(d);
+}
+
+int cbd_store_open(const char *dir, cbd_store **out, char *msg, size_t cap)
+{
+    *out = NULL;
+    cbd_store *s = calloc(1, sizeof *s);
+    char path[1200];
+    char *emsg = NULL;
+    if (!s) {
+        snprintf(msg, cap, "out of memory");
+        return -1;
+    }
+    snprintf(s->dir, sizeof s->dir, "%s", dir);
+    pthread_mutex_init(&s->mu, NULL);
+    snprintf(path, sizeof path, "%s/blobs/sha256", dir);
+    if (mkdir_p(path)) {
+        snprintf(msg, cap, "%s: %s", path, strerror(errno));
+        goto fail;
+    }
+    snprintf(path, sizeof path, "%s/tmp", dir);
+    if (mkdir_p(path)) {
+        snprintf(msg, cap, "%s: %s", path, strerror(errno));
+        goto fail;
+    }
+    clean_tmp(path);
+    snprintf(path, sizeof path, "%s/cagebind.db", dir);
+    if (sqlite3_open_v2(path, &s->db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE |
+                                          SQLITE_OPEN_FULLMUTEX, NULL) != SQLITE_OK) {
+        snprintf(msg, cap, "%s: %s", path, s->db ? sqlite3_errmsg(s->db) : "cannot open");
+        goto fail;
+    }
+    sqlite3_busy_timeout(s->db, 5000);
+    if (sqlite3_exec(s->db, schema, NULL, NULL, &emsg) != SQLITE_OK) {
+        snprintf(msg, cap, "%s: schema: %s", path, emsg ? emsg : "?");
+        sqlite3_free(emsg);
+        goto fail;
+    }
+    *out = s;
+    return 0;
+fail:
+    cbd_store_close(s);
+    return -1;
+}
+
+void cbd_store_close(cbd_store *s)
+{
+    if (!s)
+        return;
+    if (s->db)
+        sqlite3_close(s->db);
+    pthread_mutex_destroy(&s->mu);
+    free(s);
+}
+
+const char *cbd_store_dir(const cbd_store *s)
+{
+    return s->dir;
+}
+
+void cbd_store_blob_path(const cbd_store *s, const char *id, char *out, size_t cap)
+{
+    const char *hex = strncmp(id, "sha256:", 7) == 0 ? id + 7 : id;
+    snprintf(out, cap, "%s/blobs/sha256/%s", s->dir, hex);
+}
+
+int cbd_store_temp(const cbd_store *s, char *path, size_t cap)
+{
+    snprintf(path, cap, "%s/tmp/up-XXXXXX", s->dir);
+    return mkstemp(path);
+}
+
+static void lock(cbd_store *s) { pthread_mutex_lock(&s->mu); }
+static void unlock(cbd_store *s) { pthread_mutex_unlock(&s->mu); }
+
+static sqlite3_stmt *prep(cbd_store *s, const char *sql)
+{
+    sqlite3_stmt *st = NULL;
+    if (sqlite3_prepare_v2(s->db, sql, -1, &st, NULL) != SQLITE_OK) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"sqlite prepare\" sql=\"%s\" error=\"%s\"", sql,
+                sqlite3_errmsg(s->db));
+        return NULL;
+    }
+    return st;
+}
+
+static void bind_text(sqlite3_stmt *st, int i, const char *v)
+{
+    if (v)
+        sqlite3_bind_text(st, i, v, -1, SQLITE_TRANSIENT);
+    else
+        sqlite3_bind_null(st, i);
+}
+
+static char *col_dup(sqlite3_stmt *st, int i)
+{
+    const unsigned char *t = sqlite3_column_text(st, i);
+    return t ? strdup((const char *)t) : NULL;
+}
+
+static void col_copy(sqlite3_stmt *st, int i, char *dst, size_t cap)
+{
+    const unsigned char *t = sqlite3_column_text(st, i);
+    snprintf(dst, cap, "%s", t ? (const char *)t : "");
+}
+
+/* Runs a statement that returns no rows; -1 on error. */
+static int exec_done(cbd_store *s, sqlite3_stmt *st)
+{
+    int rc = sqlite3_step(st);
+    if (rc != SQLITE_DONE) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"sqlite step\" error=\"%s\"", sqlite3_errmsg(s->db));
+        return -1;
+    }
+    return 0;
+}
+
+int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, long long size)
+{
+    char path[1200], dir[1200];
+    cbd_store_blob_path(s, id, path, sizeof path);
+    int fd = open(tmp_path, O_RDONLY);
+    if (fd < 0 || fsync(fd)) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
+        if (fd >= 0)
+            close(fd);
+        return -1;
+    }
+    close(fd);
+    struct stat sb;
+    if (stat(path, &sb) == 0) {
+        unlink(tmp_path); /* same content already there */
+    } else if (rename(tmp_path, path)) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"rename\" path=%s error=\"%s\"", path, strerror(errno));
+        return -1;
+    }
+    snprintf(dir, sizeof dir, "%s/blobs/sha256", s->dir);
+    int dfd = open(dir, O_RDONLY | O_DIRECTORY);
+    if (dfd >= 0) {
+        fsync(dfd);
+        close(dfd);
+    }
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "INSERT OR IGNORE INTO blobs(id, size) VALUES(?, ?)");
+    if (st) {
+        bind_text(st, 1, id);
+        sqlite3_bind_int64(st, 2, size);
+        rc = exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+long long cbd_store_bytes(cbd_store *s)
+{
+    long long total = 0;
+    lock(s);
+    sqlite3_stmt *st = prep(s, "SELECT COALESCE(SUM(size), 0) FROM blobs");
+    if (st && sqlite3_step(st) == SQLITE_ROW)
+        total = sqlite3_column_int64(st, 0);
+    sqlite3_finalize(st);
+    unlock(s);
+    return total;
+}
+
+static int is_object_table(const char *t)
+{
+    return strcmp(t, "meshes") == 0 || strcmp(t, "cages") == 0;
+}
+
+int cbd_store_object_get(cbd_store *s, const char *table, const char *id,
+                         char **summary, char **ctype)
+{
+    char sql[128];
+    if (!is_object_table(table))
+        return -1;
+    snprintf(sql, sizeof sql, "SELECT summary, ctype FROM %s WHERE id = ?", table);
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, sql);
+    if (st) {
+        bind_text(st, 1, id);
+        int r = sqlite3_step(st);
+        if (r == SQLITE_ROW) {
+            if (summary) *summary = col_dup(st, 0);
+            if (ctype) *ctype = col_dup(st, 1);
+            rc = 1;
+        } else if (r == SQLITE_DONE) {
+            rc = 0;
+        }
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_object_put(cbd_store *s, const char *table, const char *id,
+                         const char *ctype, const char *summary)
+{
+    char sql[160];
+    if (!is_object_table(table))
+        return -1;
+    snprintf(sql, sizeof sql,
+             "INSERT OR IGNORE INTO %s(id, ctype, summary, created) VALUES(?, ?, ?, ?)", table);
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, sql);
+    if (st) {
+        bind_text(st, 1, id);
+        bind_text(st, 2, ctype);
+        bind_text(st, 3, summary);
+        sqlite3_bind_double(st, 4, cbd_now());
+        rc = exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+/* Returns 1 when one row matches the query with id bound to ?1; copies the
+ * first column into by. Caller holds the lock. */
+static int any_row(cbd_store *s, const char *sql, const char *id, char by[72])
+{
+    sqlite3_stmt *st = prep(s, sql);
+    if (!st)
+        return -1;
+    bind_text(st, 1, id);
+    int r = sqlite3_step(st), rc = r == SQLITE_ROW ? 1 : r == SQLITE_DONE ? 0 : -1;
+    if (rc == 1 && by)
+        col_copy(st, 0, by, 72);
+    sqlite3_finalize(st);
+    return rc;
+}
+
+/* Drops a blob nothing refers to any more. Caller holds the lock. */
+static void drop_blob_if_unused(cbd_store *s, const char *id)
+{
+    if (any_row(s, "SELECT id FROM meshes WHERE id = ?1 UNION ALL "
+                   "SELECT id FROM cages WHERE id = ?1 UNION ALL "
+                   "SELECT id FROM bindings WHERE weights = ?1", id, NULL) != 0)
+        return;
+    char path[1200];
+    cbd_store_blob_path(s, id, path, sizeof path);
+    unlink(path);
+    sqlite3_stmt *st = prep(s, "DELETE FROM blobs WHERE id = ?");
+    if (st) {
+        bind_text(st, 1, id);
+        exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+}
+
+int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, char by[72])
+{
+    char sql[160];
+    if (!is_object_table(table))
+        return -1;
+    int rc = -1;
+    const int is_mesh = strcmp(table, "meshes") == 0;
+    lock(s);
+    snprintf(sql, sizeof sql, "SELECT id FROM %s WHERE id = ?", table);
+    int r = any_row(s, sql, id, NULL);
+    if (r <= 0) {
+        rc = r == 0 ? 1 : -1;
+        goto done;
+    }
+    r = any_row(s, is_mesh ? "SELECT id FROM bindings WHERE mesh = ?"
+                           : "SELECT id FROM bindings WHERE cage = ?", id, by);
+    if (r == 0)
+        r = any_row(s, is_mesh ? "SELECT id FROM jobs WHERE mesh = ? AND state IN ('queued','running')"
+                               : "SELECT id FROM jobs WHERE cage = ? AND state IN ('queued','running')",
+                    id, by);
+    if (r != 0) {
+        rc = r == 1 ? 2 : -1;
+        goto done;
+    }
+    snprintf(sql, sizeof sql, "DELETE FROM %s WHERE id = ?", table);
+    sqlite3_stmt *st = prep(s, sql);
+    if (!st)
+        goto done;
+    bind_text(st, 1, id);
+    rc = exec_done(s, st);
+    sqlite3_finalize(st);
+    if (rc == 0)
+        drop_blob_if_unused(s, id);
+done:
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_binding_delete(cbd_store *s, const char *id)
+{
+    char weights[72] = "";
+    int rc = -1;
+    lock(s);
+    int r = any_row(s, "SELECT weights FROM bindings WHERE id = ?", id, weights);
+    if (r != 1) {
+        rc = r == 0 ? 1 : -1;
+        goto done;
+    }
+    sqlite3_stmt *st = prep(s, "DELETE FROM bindings WHERE id = ?");
+    if (!st)
+        goto done;
+    bind_text(st, 1, id);
+    rc = exec_done(s, st);
+    sqlite3_finalize(st);
+    if (rc == 0)
+        drop_blob_if_unused(s, weights);
+done:
+    unlock(s);
+    return rc;
+}
+
+void cbd_binding_row_free(cbd_binding_row *r)
+{
+    if (r) {
+        free(r->meta);
+        r->meta = NULL;
+    }
+}
+
+int cbd_store_binding_get(cbd_store *s, const char *id, cbd_binding_row *out)
+{
+    memset(out, 0, sizeof *out);
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "SELECT id, mesh, cage, weights, npoints, ncols, nphi, npsi,"
+                               " data_offset, meta FROM bindings WHERE id = ?");
+    if (st) {
+        bind_text(st, 1, id);
+        int r = sqlite3_step(st);
+        if (r == SQLITE_ROW) {
+            col_copy(st, 0, out->id, sizeof out->id);
+            col_copy(st, 1, out->mesh, sizeof out->mesh);
+            col_copy(st, 2, out->cage, sizeof out->cage);
+            col_copy(st, 3, out->weights, sizeof out->weights);
+            out->npoints = sqlite3_column_int64(st, 4);
+            out->ncols = sqlite3_column_int64(st, 5);
+            out->nphi = sqlite3_column_int64(st, 6);
+            out->npsi = sqlite3_column_int64(st, 7);
+            out->data_offset = sqlite3_column_int64(st, 8);
+            out->meta = col_dup(st, 9);
+            rc = out->meta ? 1 : -1;
+        } else if (r == SQLITE_DONE) {
+            rc = 0;
+        }
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *b)
+{
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "INSERT OR REPLACE INTO bindings(id, mesh, cage, weights, npoints,"
+                               " ncols, nphi, npsi, data_offset, meta, created)"
+                               " VALUES(?,?,?,?,?,?,?,?,?,?,?)");
+    if (st) {
+        bind_text(st, 1, b->id);
+        bind_text(st, 2, b->mesh);
+        bind_text(st, 3, b->cage);
+        bind_text(st, 4, b->weights);
+        sqlite3_bind_int64(st, 5, b->npoints);
+        sqlite3_bind_int64(st, 6, b->ncols);
+        sqlite3_bind_int64(st, 7, b->nphi);
+        sqlite3_bind_int64(st, 8, b->npsi);
+        sqlite3_bind_int64(st, 9, b->data_offset);
+        bind_text(st, 10, b->meta);
+        sqlite3_bind_double(st, 11, cbd_now());
+        rc = exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+void cbd_job_row_free(cbd_job_row *r)
+{
+    if (!r)
+        return;
+    free(r->params);
+    free(r->error);
+    r->params = r->error = NULL;
+}
+
+#define JOB_COLS "seq, id, binding, mesh, cage, method, precision, params, state, stage," \
+                 " done, total, created, started, finished, device, error"
+
+static void read_job(sqlite3_stmt *st, cbd_job_row *j)
+{
+    memset(j, 0, sizeof *j);
+    j->seq = sqlite3_column_int64(st, 0);
+    col_copy(st, 1, j->id, sizeof j->id);
+    col_copy(st, 2, j->binding, sizeof j->binding);
+    col_copy(st, 3, j->mesh, sizeof j->mesh);
+    col_copy(st, 4, j->cage, sizeof j->cage);
+    col_copy(st, 5, j->method, sizeof j->method);
+    col_copy(st, 6, j->precision, sizeof j->precision);
+    j->params = col_dup(st, 7);
+    col_copy(st, 8, j->state, sizeof j->state);
+    col_copy(st, 9, j->stage, sizeof j->stage);
+    j->done = sqlite3_column_int64(st, 10);
+    j->total = sqlite3_column_int64(st, 11);
+    j->created = sqlite3_column_double(st, 12);
+    j->started = sqlite3_column_double(st, 13);
+    j->finished = sqlite3_column_double(st, 14);
+    col_copy(st, 15, j->device, sizeof j->device);
+    j->error = col_dup(st, 16);
+}
+
+int cbd_store_job_insert(cbd_store *s, const cbd_job_row *j)
+{
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "INSERT INTO jobs(id, binding, mesh, cage, method, precision,"
+                               " params, state, stage, done, total, created)"
+                               " VALUES(?,?,?,?,?,?,?,?,?,?,?,?)");
+    if (st) {
+        bind_text(st, 1, j->id);
+        bind_text(st, 2, j->binding);
+        bind_text(st, 3, j->mesh);
+        bind_text(st, 4, j->cage);
+        bind_text(st, 5, j->method);
+        bind_text(st, 6, j->precision);
+        bind_text(st, 7, j->params ? j->params : "{}");
+        bind_text(st, 8, j->state);
+        bind_text(st, 9, j->stage);
+        sqlite3_bind_int64(st, 10, j->done);
+        sqlite3_bind_int64(st, 11, j->total);
+        sqlite3_bind_double(st, 12, j->created);
+        rc = exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+static int job_query_one(cbd_store *s, const char *sql, const char *arg, cbd_job_row *out)
+{
+    memset(out, 0, sizeof *out);
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, sql);
+    if (st) {
+        bind_text(st, 1, arg);
+        int r = sqlite3_step(st);
+        if (r == SQLITE_ROW) {
+            read_job(st, out);
+            rc = 1;
+        } else if (r == SQLITE_DONE) {
+            rc = 0;
+        }
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_job_get(cbd_store *s, const char *id, cbd_job_row *out)
+{
+    return job_query_one(s, "SELECT " JOB_COLS " FROM jobs WHERE id = ?", id, out);
+}
+
+int cbd_store_job_latest_for_binding(cbd_store *s, const char *binding, cbd_job_row *out)
+{
+    return job_query_one(s, "SELECT " JOB_COLS " FROM jobs WHERE binding = ?"
+                            " ORDER BY seq DESC LIMIT 1", binding, out);
+}
+
+int cbd_store_job_update(cbd_store *s, const cbd_job_row *j)
+{
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "UPDATE jobs SET state = ?, stage = ?, done = ?, total = ?,"
+                               " started = ?, finished = ?, device = ?, error = ? WHERE id = ?");
+    if (st) {
+        bind_text(st, 1, j->state);
+        bind_text(st, 2, j->stage);
+        sqlite3_bind_int64(st, 3, j->done);
+        sqlite3_bind_int64(st, 4, j->total);
+        sqlite3_bind_double(st, 5, j->started);
+        sqlite3_bind_double(st, 6, j->finished);
+        bind_text(st, 7, j->device);
+        bind_text(st, 8, j->error);
+        bind_text(st, 9, j->id);
+        rc = exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_job_list(cbd_store *s, const char *after, int limit, cbd_job_row **rows,
+                       int *n, int *more)
+{
+    *rows = NULL;
+    *n = 0;
+    *more = 0;
+    cbd_job_row *out = calloc((size_t)limit + 1, sizeof *out);
+    if (!out)
+        return -1;
+    lock(s);
+    int rc = -1, count = 0;
+    sqlite3_stmt *st = prep(s, "SELECT " JOB_COLS " FROM jobs WHERE seq >"
+                               " COALESCE((SELECT seq FROM jobs WHERE id = ?1), 0)"
+                               " ORDER BY seq LIMIT ?2");
+    if (st) {
+        bind_text(st, 1, after ? after : "");
+        sqlite3_bind_int(st, 2, limit + 1);
+        int r;
+        while ((r = sqlite3_step(st)) == SQLITE_ROW && count <= limit)
+            read_job(st, &out[count++]);
+        rc = r == SQLITE_DONE || r == SQLITE_ROW ? 0 : -1;
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    if (count > limit) {
+        cbd_job_row_free(&out[limit]);
+        count = limit;
+        *more = 1;
+    }
+    *rows = out;
+    *n = count;
+    return rc;
+}
+
+int cbd_store_jobs_recover(cbd_store *s, char (**ids)[48], int *n)
+{
+    *ids = NULL;
+    *n = 0;
+    lock(s);
+    int rc = -1, count = 0, cap = 16;
+    char (*out)[48] = malloc((size_t)cap * sizeof *out);
+    sqlite3_stmt *st = prep(s, "UPDATE jobs SET state = 'queued', started = 0 WHERE state = 'running'");
+    if (!out || !st || exec_done(s, st))
+        goto done;
+    sqlite3_finalize(st);
+    st = prep(s, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
+    if (!st)
+        goto done;
+    int r;
+    while ((r = sqlite3_step(st)) == SQLITE_ROW) {
+        if (count == cap) {
+            char (*bigger)[48] = realloc(out, (size_t)cap * 2 * sizeof *out);
+            if (!bigger)
+                goto done;
+            out = bigger;
+            cap *= 2;
+        }
+        col_copy(st, 0, out[count], sizeof out[count]);
+        count++;
+    }
+    if (r == SQLITE_DONE) {
+        rc = 0;
+        *ids = out;
+        *n = count;
+        out = NULL;
+    }
+done:
+    sqlite3_finalize(st);
+    unlock(s);
+    free(out);
+    return rc;
+}
+
+int cbd_map_file(const char *path, void **data, size_t *size)
+{
+    static char empty[1];
+    *data = NULL;
+    *size = 0;
+    int fd = open(path, O_RDONLY);
+    if (fd < 0)
+        return -1;
+    struct stat sb;
+    if (fstat(fd, &sb)) {
+        close(fd);
+        return -1;
+    }
+    if (sb.st_size == 0) {
+        close(fd);
+        *data = empty;
+        return 0;
+    }
+    void *p = mmap(NULL, (size_t)sb.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+    close(fd);
+    if (p == MAP_FAILED)
+        return -1;
+    *data = p;
+    *size = (size_t)sb.st_size;
+    return 0;
+}
+
+void cbd_unmap_file(void *data, size_t size)
+{
+    if (data && size)
+        munmap(data, size);
+}

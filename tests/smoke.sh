@@ -1,0 +1,119 @@
+#!/usr/bin/env bash
+# Curl-only walkthrough of a running cagebindd: upload a cage and a mesh,
+# bind, poll the job, download the weights, deform. Prints TAP lines.
+#   tests/smoke.sh http://127.0.0.1:8080
+set -u
+URL=${1:?usage: tests/smoke.sh SERVER_URL}
+URL=${URL%/}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+n=0 failed=0
+ok() { n=$((n + 1)); echo "ok $n - $1"; }
+not_ok() { n=$((n + 1)); failed=$((failed + 1)); echo "not ok $n - $1"; [ -n "${2:-}" ] && echo "# $2"; }
+both() { [ "$1" = 1 ] && [ "$2" = 1 ]; }
+yes() { "$@" && echo 1 || echo 0; }
+check() { # description, condition command...
+    local d=$1; shift
+    if "$@"; then ok "$d"; else not_ok "$d" "$(head -c 400 "$tmp/body" 2>/dev/null)"; fi
+}
+# field NAME FILE: the first "NAME":"value" string in a JSON file.
+field() { sed -n "s/.*\"$1\":\"\\([^\"]*\\)\".*/\\1/p" "$2" | head -n 1; }
+req() { # method path [curl args...]; sets $code, body in $tmp/body
+    local m=$1 p=$2; shift 2
+    code=$(curl -s -o "$tmp/body" -D "$tmp/headers" -w '%{http_code}' -X "$m" "$URL$p" "$@")
+}
+
+cat >"$tmp/cage.obj" <<'OBJ'
+v -1 -1 -1
+v 1 -1 -1
+v -1 1 -1
+v 1 1 -1
+v -1 -1 1
+v 1 -1 1
+v -1 1 1
+v 1 1 1
+f 1 3 4 2
+f 5 6 8 7
+f 1 2 6 5
+f 3 7 8 4
+f 1 5 7 3
+f 2 4 8 6
+OBJ
+cat >"$tmp/mesh.obj" <<'OBJ'
+v 0.5 0 0
+v -0.5 0 0
+v 0 0.5 0
+v 0 -0.5 0
+v 0 0 0.5
+v 0 0 -0.5
+f 1 3 5
+f 3 2 5
+f 2 4 5
+f 4 1 5
+f 3 1 6
+f 2 3 6
+f 4 2 6
+f 1 4 6
+OBJ
+
+req GET /livez
+check "livez answers 200" [ "$code" = 200 ]
+ready=0
+for _ in $(seq 1 100); do
+    req GET /readyz
+    [ "$code" = 200 ] && { ready=1; break; }
+    sleep 0.1
+done
+check "readyz answers 200" [ "$ready" = 1 ]
+
+req POST /v1/cages --data-binary @"$tmp/cage.obj" -H 'Content-Type: model/obj'
+cage=$(field id "$tmp/body")
+check "cage upload answers 201 or 200 with an id" both "$(yes [ "${code#20}" != "$code" ])" "$(yes [ -n "$cage" ])"
+check "the cage id is the sha256 of its bytes" [ "$cage" = "sha256:$(sha256sum "$tmp/cage.obj" | cut -d' ' -f1)" ]
+req POST /v1/meshes --data-binary @"$tmp/mesh.obj" -H 'Content-Type: model/obj'
+mesh=$(field id "$tmp/body")
+check "mesh upload answers 201 or 200 with an id" both "$(yes [ "${code#20}" != "$code" ])" "$(yes [ -n "$mesh" ])"
+req POST /v1/meshes --data-binary @"$tmp/mesh.obj" -H 'Content-Type: model/obj'
+check "uploading the same mesh again answers 200 and the same id" both "$(yes [ "$code" = 200 ])" "$(yes [ "$(field id "$tmp/body")" = "$mesh" ])"
+
+req POST /v1/bindings -H 'Content-Type: application/json' \
+    -d "{\"mesh\":\"$mesh\",\"cage\":\"$cage\",\"method\":\"mvc\",\"precision\":\"fp64\"}"
+binding=""
+if [ "$code" = 202 ]; then
+    job=$(field id "$tmp/body")
+    ok "bind answers 202 with a job"
+    state=queued
+    for _ in $(seq 1 600); do
+        req GET "/v1/jobs/$job"
+        state=$(field state "$tmp/body")
+        case "$state" in queued|running) sleep 0.1 ;; *) break ;; esac
+    done
+    check "the job succeeds" [ "$state" = succeeded ]
+    binding=$(field binding "$tmp/body")
+elif [ "$code" = 303 ]; then
+    ok "bind answers 303: the binding exists"
+    binding=$(sed -n 's/^[Ll]ocation: \/v1\/bindings\/\([^[:space:]]*\).*/\1/p' "$tmp/headers")
+    check "the job that made it succeeded" grep -q '"state":"succeeded"' "$tmp/body"
+else
+    not_ok "bind answers 202 or 303" "got $code"
+fi
+
+req GET "/v1/bindings/$binding"
+check "the binding has a quality report" grep -q '"quality":{' "$tmp/body"
+req GET "/v1/bindings/$binding/weights?dtype=f32"
+check "weights download answers 200" [ "$code" = 200 ]
+check "weights are a .npy of 6 x 8 float32" sh -c "head -c 128 '$tmp/body' | grep -aq \"'descr': '<f4'.*'shape': (6, 8)\""
+check "weights have Content-Length 128 + 6*8*4" grep -qi '^content-length: 320' "$tmp/headers"
+
+req POST "/v1/bindings/$binding/deform?format=obj" --data-binary @"$tmp/cage.obj" -H 'Content-Type: model/obj'
+check "deform answers 200" [ "$code" = 200 ]
+check "the deformed mesh has the mesh's 6 vertices and 8 faces" \
+    sh -c "[ \$(grep -c '^v ' '$tmp/body') = 6 ] && [ \$(grep -c '^f ' '$tmp/body') = 8 ]"
+
+req GET /v1/nothing
+check "an unknown route is a 404 problem" sh -c "[ $code = 404 ] && grep -qi '^content-type: application/problem+json' '$tmp/headers'"
+req GET /metrics
+check "metrics expose the request counter" grep -q '^cagebind_http_requests_total{' "$tmp/body"
+
+echo "1..$n"
+[ "$failed" -eq 0 ]
