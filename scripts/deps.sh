@@ -10,7 +10,7 @@ PACKAGES=(
   libsqlite3-dev libzstd-dev
   opencl-headers ocl-icd-opencl-dev ocl-icd-libopencl1 pocl-opencl-icd clinfo
   libopenblas-dev libclblast-dev
-  libcmocka-dev
+  libcmocka-dev clang libclang-rt-14-dev
   python3 python3-numpy
   curl ca-certificates
 )
