@@ -140,8 +140,9 @@ int main(int argc, char **argv)
     printf("model: %d points (1%% outside the cage); reference: cb_bind_cpu, 1 thread, fp64,\n"
            "timed on the first %d points and compared as throughput (pairs = points x faces)\n\n",
            (int)npts, (int)nref);
-    printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %7s %6s\n", "method", "tris", "verts",
-           "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "to host", "% peak");
+    printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %9s %7s %6s\n", "method", "tris", "verts",
+           "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "kern Mp/s", "to host",
+           "% peak");
     const int shapes[3][2] = {{10, 6}, {25, 11}, {50, 21}};
     for (int c = 0; c < 3; c++) {
         char tag[16];
@@ -160,6 +161,7 @@ int main(int argc, char **argv)
             cb_weights_free(&w);
             double ref_rate = (double)nref * (double)cage.ntris / tref;
             for (int p = 0; p < 1 + has64; p++) {
+                e->kernel_s = 0;
                 t0 = cb_cl_now();
                 if (cb_bind_cl(e, &cage, pts, npts, &o, (cb_precision)p, &w, &err) != CB_OK) {
                     fprintf(stderr, "bench_bind: %s\n", err.message);
@@ -168,16 +170,18 @@ int main(int argc, char **argv)
                 double t = cb_cl_now() - t0;
                 cb_weights_free(&w);
                 double rate = (double)npts * (double)cage.ntris / t;
+                double krate = e->kernel_s > 0 ? (double)npts * (double)cage.ntris / e->kernel_s : 0;
                 double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
-                printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %7s %5.0f%%\n",
+                printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%%\n",
                        p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, tref,
                        ref_rate * 1e-6, p ? "fp64" : "fp32", t, rate * 1e-6, rate / ref_rate,
-                       mth ? "1%" : "0%", pk[p] > 0 ? 100 * fl / pk[p] : 0.0);
+                       krate * 1e-6, mth ? "1%" : "0%", pk[p] > 0 ? 100 * fl / pk[p] : 0.0);
             }
         }
         cb_mesh_free(&cage);
     }
-    printf("\n'to host': points recomputed by the fp64 reference (Green's exterior points\n"
+    printf("\n'kern Mp/s': the bind kernels alone (no staging, copies or host fallback).\n");
+    printf("'to host': points recomputed by the fp64 reference (Green's exterior points\n"
            "and any point within 1e-5 (fp32) / 1e-8 (fp64) x diag of the cage); included\n"
            "in 'dev s'. %% peak assumes %.0f (MVC) / %.0f (Green) flops per pair.\n",
            FLOPS_MVC, FLOPS_GREEN);

@@ -12,7 +12,50 @@
  * vertex, with R_k - |d_k| < eps_e |d_k|: on or very near an edge, with
  * |Omega| > 2 pi (1 - eps_f): near a face, or a non-finite row) and 2 for a
  * point outside the cage (sum phi, the winding number, below 1/2), which
- * the host extends across its nearest face. */
+ * the host extends across its nearest face.
+ *
+ * Speed (bench_bind, each change alone): unrolled corner/edge loops, scratch
+ * through REALV pointers, one division per edge instead of two, and fp32
+ * log from Cephes' polynomial: 1.2-1.3x together; atan2 and the remaining
+ * log dominate. */
+
+#ifndef CB_GREEN_HELPERS
+#define CB_GREEN_HELPERS
+#define CB_GCAT2(a, b) a##b
+#define CB_GCAT(a, b) CB_GCAT2(a, b)
+#define CB_GOUTV CB_GCAT(OUTT, VW)
+/* log x for x > 0 finite. fp32: Cephes' logf (Moshier; ~1 ulp over the
+ * normal range) with the exponent split off by bit operations, all FMAs;
+ * fp64 keeps the builtin. */
+#if CB_FP64
+#define CB_LOG(x) log(x)
+#else
+inline REALV cb_logf(REALV x)
+{
+    MASKV bits = CB_GCAT(as_int, VW)(x);
+    MASKV ei = ((bits >> 23) & 0xff) - 126;
+    REALV m = CB_GCAT(as_float, VW)((bits & (MASKV)0x807fffff) | (MASKV)0x3f000000);
+    MASKV lt = m < (REALV)0.70710678f;
+    REALV e = CB_GCAT(convert_float, VW)(ei) - select((REALV)0, (REALV)1, lt);
+    m = select(m - (REALV)1, m + m - (REALV)1, lt);
+    REALV z = m * m;
+    REALV y = (REALV)7.0376836292e-2f;
+    y = fma(y, m, (REALV)-1.1514610310e-1f);
+    y = fma(y, m, (REALV)1.1676998740e-1f);
+    y = fma(y, m, (REALV)-1.2420140846e-1f);
+    y = fma(y, m, (REALV)1.4249322787e-1f);
+    y = fma(y, m, (REALV)-1.6668057665e-1f);
+    y = fma(y, m, (REALV)2.0000714765e-1f);
+    y = fma(y, m, (REALV)-2.4999993993e-1f);
+    y = fma(y, m, (REALV)3.3333331174e-1f);
+    y = y * m * z;
+    y = fma(e, (REALV)-2.12194440e-4f, y);
+    y = fma((REALV)-0.5f, z, y);
+    return fma(e, (REALV)0.693359375f, m + y);
+}
+#define CB_LOG(x) cb_logf(x)
+#endif
+#endif
 
 __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, uint nt,
                               uint nv, __global const REAL *fd, __global const REAL *px,
@@ -24,8 +67,10 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
     CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + nt + 1 + 5 * (size_t)tm[8 * nt]);
     CB_SCR REAL *fb = wb + ((size_t)nv + nt) * VW;
     CB_SCR REAL *lb = fb + VW, *eb = lb + (size_t)nv * VW;
-    const REALV x = VLOADV(g, px), y = VLOADV(g, py), z = VLOADV(g, pz);
-    for (uint v = 0; v < nv; v++) VSTOREV((REALV)0, v, wb);
+    CB_SCR REALV *wv = (CB_SCR REALV *)wb, *lv = (CB_SCR REALV *)lb;
+    const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
+                z = ((__global const REALV *)pz)[g];
+    for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
     MASKV bad = (MASKV)0;
     const REALV one = (REALV)1, zero = (REALV)0;
     const REAL inv4pi = (REAL)0.25 / CB_PI;
@@ -38,6 +83,7 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
         const uint first = m8[3];
         const REAL nx = f[0], ny = f[1], nz = f[2], area = f[3];
         REALV ex[3], ey[3], ez[3], l[3];
+        #pragma unroll
         for (int k = 0; k < 3; k++) {
             ex[k] = cv[3 * iv[k]] - x;
             ey[k] = cv[3 * iv[k] + 1] - y;
@@ -45,17 +91,18 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
             if (first & (1u << k)) {
                 l[k] = sqrt(ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k]);
                 bad |= l[k] < tol_d;
-                VSTOREV(l[k], iv[k], lb);
+                lv[iv[k]] = l[k];
             } else {
-                l[k] = VLOADV(iv[k], lb);
+                l[k] = lv[iv[k]];
             }
         }
         /* Edge k: d_k = v_{k+1} - v_{k+2}; J_k = e_{k+2} x e_{k+1} =
          * e_{k+2} x d_k, the second form accurate when p is near the edge. */
         REALV jx[3], jy[3], jz[3], q[3], ab[3];
+        #pragma unroll
         for (int k = 0; k < 3; k++) {
             const uint code = m8[4 + k];
-            CB_SCR REAL *es = eb + (size_t)(code >> 2) * 5 * VW;
+            CB_SCR REALV *es = (CB_SCR REALV *)eb + (size_t)(code >> 2) * 5;
             if (code & 1u) {
                 const int a = (k + 1) % 3, b = (k + 2) % 3;
                 const REAL dx = cv[3 * iv[a]] - cv[3 * iv[b]];
@@ -68,17 +115,20 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                  * and e_{k+2} opposite); then use 2 |J|^2 / ((l l - ab)(R + |d|)). */
                 const REAL el = f[13 + k];
                 REALV r = l[a] + l[b];
-                REALV gg = select(r - el, (REAL)2 * (cx * cx + cy * cy + cz * cz) /
-                                              ((l[a] * l[b] - dot) * (r + el)), dot < zero);
-                MASKV edge = !(gg > el * eps_e);
+                /* One division: (R + |d|) / gg as num / den, and the edge
+                 * test gg > eps_e |d| multiplied out (den, dd > 0). */
+                MASKV opp = dot < zero;
+                REALV rp = r + el;
+                REALV dd = select(one, (l[a] * l[b] - dot) * rp, opp);
+                REALV num = select(rp, rp * dd, opp);
+                REALV den = select(r - el, (REAL)2 * (cx * cx + cy * cy + cz * cz), opp);
+                MASKV edge = !(den > (el * eps_e) * dd);
                 bad |= edge;
-                REALV qq = log((r + el) / select(gg, one, edge)) * (inv4pi / el);
-                VSTOREV(cx, 0, es); VSTOREV(cy, 1, es); VSTOREV(cz, 2, es);
-                VSTOREV(qq, 3, es); VSTOREV(dot, 4, es);
+                REALV qq = CB_LOG(num / select(den, one, edge)) * (inv4pi / el);
+                es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq, es[4] = dot;
                 jx[k] = cx; jy[k] = cy; jz[k] = cz; q[k] = qq; ab[k] = dot;
             } else {
-                jx[k] = VLOADV(0, es); jy[k] = VLOADV(1, es); jz[k] = VLOADV(2, es);
-                q[k] = VLOADV(3, es); ab[k] = VLOADV(4, es);
+                jx[k] = es[0], jy[k] = es[1], jz[k] = es[2], q[k] = es[3], ab[k] = es[4];
             }
             if (code & 2u) { jx[k] = -jx[k]; jy[k] = -jy[k]; jz[k] = -jz[k]; }
         }
@@ -93,32 +143,33 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
         REALV pzv = -om * nz + q[0] * f[6] + q[1] * f[9] + q[2] * f[12];
         const REAL inv2a = (REAL)0.5 / area;
         REALV psi = -om * det * inv2a;
+        #pragma unroll
         for (int k = 0; k < 3; k++) {
             psi -= q[k] * (jx[k] * nx + jy[k] * ny + jz[k] * nz);
-            VSTOREV(VLOADV(iv[k], wb) + (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a,
-                    iv[k], wb);
+            wv[iv[k]] += (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a;
         }
-        VSTOREV(psi, nv + t, wb);
+        wv[nv + t] = psi;
     }
+    /* Row by row of the scratch (contiguous), each into its column of the
+     * VW output rows; the sums as vector adds. */
+    const size_t ncols = (size_t)nv + nt, i0 = g * VW;
+    const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
+    __global OUTT *o = out + i0 * ncols;
+    __private OUTT row[VW];
+    CB_GOUTV wn = (CB_GOUTV)0, all = (CB_GOUTV)0;
+    for (size_t v = 0; v < ncols; v++) {
+        CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(wv[v]);
+        if (v < nv) wn += c;
+        else all += c;
+        VSTOREV(c, 0, row);
+        for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + v] = row[l];
+    }
+    __private OUTT swn[VW], sall[VW];
+    VSTOREV(wn, 0, swn);
+    VSTOREV(all, 0, sall);
     VSTOREV(select(zero, one, bad), 0, fb);
-
-    const size_t ncols = (size_t)nv + nt;
-    for (uint l = 0; l < VW; l++) {
-        size_t i = g * VW + l;
-        if (i >= cnt) break;
-        OUTT wn = 0, all = 0;
-        __global OUTT *o = out + i * ncols;
-        for (uint v = 0; v < nv; v++) {
-            OUTT c = (OUTT)wb[v * VW + l];
-            wn += c;
-            o[v] = c;
-        }
-        for (size_t v = nv; v < ncols; v++) {
-            OUTT c = (OUTT)wb[v * VW + l];
-            all += c;
-            o[v] = c;
-        }
-        int fl = fb[l] != (REAL)0 || !isfinite(wn) || !isfinite(all);
-        flag[i] = fl ? 1 : wn < (OUTT)0.5 ? 2 : 0;
+    for (uint l = 0; l < nl; l++) {
+        int fl = fb[l] != (REAL)0 || !isfinite(swn[l]) || !isfinite(sall[l]);
+        flag[i0 + l] = fl ? 1 : swn[l] < (OUTT)0.5 ? 2 : 0;
     }
 }

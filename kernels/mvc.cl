@@ -14,26 +14,72 @@
  * the live edges stay few and in cache). This leaves 1.5 asin per triangle
  * (one per edge) and one division, and the explicit vectors map onto SIMD.
  *
- * Scratch rows (VW values each): nv weights, nv inverse distances, the
- * flags, then 4 per edge slot (tm[8 nt] slots) (X, theta / |X|). At the end each point's row is
- * normalized and written row-major (OUTT, ncols = nv per point) into out,
+ * Speed (measured with bench_bind on PoCL/AVX-512, each change alone): the
+ * loops over corners and edges are unrolled (else ex[3].. live on the stack),
+ * scratch is accessed through REALV pointers (vload16/vstore16 on local
+ * memory compiled to three partial stores each), fp32 takes theta from
+ * Cephes' asinf polynomial rather than the builtin, and every sqrt/division
+ * that is not needed is gone (PoCL's native_rsqrt/native_recip are plain
+ * 1/sqrt and division, so the forms with the fewest of those win), and the
+ * rows go out scratch row by scratch row: together 1.8x less CPU time per
+ * pair in fp32, 1.2x in fp64. Build options (-cl-mad-enable,
+ * -cl-fast-relaxed-math), VW = 8, work groups of 8 or 16, chunk size,
+ * an integer-seeded rsqrt and dropping the any() branch made no measurable
+ * difference after that.
+ *
+ * Scratch rows (VW values each): nv weights, nv inverse distances, a
+ * spare row, then 4 per edge slot (tm[8 nt] slots: X, theta / |X|). At the
+ * end each point's row is normalized and written row-major (OUTT, ncols = nv per point) into out,
  * with flag[i] = 1 for a point the host recomputes in fp64 with the
  * reference: within tol_d of a vertex, within eps_on of a triangle's plane
  * inside it (the surface), seeing a triangle as a sliver
  * (|det| < tau_flag d0 d1 d2, where this form cancels), or with a zero or
- * non-finite sum. tf[8 t] = { N (3), |N|, |g_0|, |g_1|, |g_2|, 0 }. */
+ * non-finite sum. With raw != 0 the rows are the unnormalized weights
+ * (interior-distance MVC rescales them per vertex, lib/imvc.c), flagged
+ * the same way. tf[8 t] = { N (3), |N|, |g_0|, |g_1|, |g_2|, 0 }. */
+
+#ifndef CB_MVC_HELPERS
+#define CB_MVC_HELPERS
+#define CB_CAT2(a, b) a##b
+#define CB_CAT(a, b) CB_CAT2(a, b)
+#define CB_OUTV CB_CAT(OUTT, VW)
+#define CB_CONVERT_OUTV CB_CAT(convert_, CB_OUTV)
+/* theta = 2 asin(min(x, 1)), x >= 0. fp32: Cephes' asinf (Moshier,
+ * ~2.5e-7 relative) in FMAs, both sides of its |x| > 1/2 branch computed
+ * and selected; fp64 keeps the builtin (the kernel must match the reference
+ * within 1e-10). */
+#if CB_FP64
+inline REALV cb_theta(REALV x) { return (REAL)2 * asin(min(x, (REALV)1)); }
+#else
+inline REALV cb_theta(REALV x)
+{
+    x = min(x, (REALV)1);
+    MASKV big = x > (REALV)0.5f;
+    REALV zb = fma((REALV)(-0.5f), x, (REALV)0.5f); /* asin x = pi/2 - 2 asin sqrt(zb) */
+    REALV z = select(x * x, zb, big);
+    REALV a = select(x, sqrt(zb), big);
+    REALV p = fma(fma(fma(fma((REALV)4.2163199048e-2f, z, (REALV)2.4181311049e-2f), z,
+                          (REALV)4.5470025998e-2f), z, (REALV)7.4953002686e-2f), z,
+                  (REALV)1.6666752422e-1f);
+    REALV y = fma(a * z, p, a);
+    return select((REAL)2 * y, (REALV)CB_PI - (REAL)4 * y, big);
+}
+#endif
+#endif
 
 __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, uint nt,
                             uint nv, __global const REAL *tf, __global const REAL *px,
                             __global const REAL *py, __global const REAL *pz, REAL tol_d,
                             REAL eps_on, REAL tau_flag, uint cnt, CB_SCR REAL *scr,
-                            __global OUTT *out, __global int *flag)
+                            __global OUTT *out, __global int *flag, uint raw)
 {
     size_t g = get_global_id(0);
     CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 4 * (size_t)tm[8 * nt]);
-    CB_SCR REAL *rb = wb + (size_t)nv * VW, *fb = rb + (size_t)nv * VW, *eb = fb + VW;
-    const REALV x = VLOADV(g, px), y = VLOADV(g, py), z = VLOADV(g, pz);
-    for (uint v = 0; v < nv; v++) VSTOREV((REALV)0, v, wb);
+    CB_SCR REAL *rb = wb + (size_t)nv * VW, *eb = rb + (size_t)nv * VW + VW;
+    CB_SCR REALV *wv = (CB_SCR REALV *)wb, *rv = (CB_SCR REALV *)rb;
+    const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
+                z = ((__global const REALV *)pz)[g];
+    for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
     MASKV bad = (MASKV)0;
     const REALV one = (REALV)1, zero = (REALV)0;
 
@@ -43,17 +89,18 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
         const uint iv[3] = {m8[0], m8[1], m8[2]};
         const uint first = m8[3];
         REALV ex[3], ey[3], ez[3], r[3];
+        #pragma unroll
         for (int k = 0; k < 3; k++) {
             ex[k] = cv[3 * iv[k]] - x;
             ey[k] = cv[3 * iv[k] + 1] - y;
             ez[k] = cv[3 * iv[k] + 2] - z;
             if (first & (1u << k)) {
-                REALV d = sqrt(ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k]);
-                bad |= d < tol_d;
-                r[k] = one / d;
-                VSTOREV(r[k], iv[k], rb);
+                REALV d2 = ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k];
+                bad |= d2 < tol_d * tol_d;
+                r[k] = one / sqrt(d2);
+                rv[iv[k]] = r[k];
             } else {
-                r[k] = VLOADV(iv[k], rb);
+                r[k] = rv[iv[k]];
             }
         }
         const REAL nx = f[0], ny = f[1], nz = f[2];
@@ -61,9 +108,10 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
         REALV adet = fabs(det);
 
         REALV Xx[3], Xy[3], Xz[3], q[3];
+        #pragma unroll
         for (int k = 0; k < 3; k++) {
             const uint code = m8[4 + k];
-            CB_SCR REAL *es = eb + (size_t)(code >> 2) * 4 * VW;
+            CB_SCR REALV *es = (CB_SCR REALV *)eb + (size_t)(code >> 2) * 4;
             if (code & 1u) {
                 const int a = (k + 1) % 3, b = (k + 2) % 3;
                 const REAL gx = cv[3 * iv[b]] - cv[3 * iv[a]];
@@ -73,14 +121,15 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
                       cz = ex[a] * gy - ey[a] * gx;
                 REALV qx = ex[a] * r[a] - ex[b] * r[b], qy = ey[a] * r[a] - ey[b] * r[b],
                       qz = ez[a] * r[a] - ez[b] * r[b];
-                REALV th = (REAL)2 * asin(min((REAL)0.5 * sqrt(qx * qx + qy * qy + qz * qz), one));
-                REALV l = sqrt(cx * cx + cy * cy + cz * cz);
-                REALV qq = select(th / l, zero, l <= zero);
-                VSTOREV(cx, 0, es); VSTOREV(cy, 1, es); VSTOREV(cz, 2, es); VSTOREV(qq, 3, es);
+                REALV s2 = qx * qx + qy * qy + qz * qz;
+                REALV sh = (REAL)0.5 * sqrt(s2);
+                REALV th = cb_theta(sh);
+                REALV l2 = cx * cx + cy * cy + cz * cz;
+                REALV qq = select(th / sqrt(l2), zero, l2 <= zero);
+                es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq;
                 Xx[k] = cx; Xy[k] = cy; Xz[k] = cz; q[k] = qq;
             } else {
-                Xx[k] = VLOADV(0, es); Xy[k] = VLOADV(1, es); Xz[k] = VLOADV(2, es);
-                q[k] = VLOADV(3, es);
+                Xx[k] = es[0], Xy[k] = es[1], Xz[k] = es[2], q[k] = es[3];
             }
             if (code & 2u) { Xx[k] = -Xx[k]; Xy[k] = -Xy[k]; Xz[k] = -Xz[k]; }
         }
@@ -91,6 +140,7 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
         MASKV skip = det == zero;
         if (any(inplane)) {
             MASKV on = inplane;
+            #pragma unroll
             for (int k = 0; k < 3; k++)
                 on &= nx * Xx[k] + ny * Xy[k] + nz * Xz[k] >= -slack * f[4 + k];
             bad |= on;
@@ -102,21 +152,33 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
         REALV my = q[0] * Xy[0] + q[1] * Xy[1] + q[2] * Xy[2];
         REALV mz = q[0] * Xz[0] + q[1] * Xz[1] + q[2] * Xz[2];
         REALV inv = select((REAL)0.5 / select(det, one, skip), zero, skip);
+        #pragma unroll
         for (int k = 0; k < 3; k++)
-            VSTOREV(VLOADV(iv[k], wb) + (mx * Xx[k] + my * Xy[k] + mz * Xz[k]) * inv, iv[k], wb);
+            wv[iv[k]] += (mx * Xx[k] + my * Xy[k] + mz * Xz[k]) * inv;
     }
 
-    /* Normalize and write this work-item's points row-major. */
-    VSTOREV(select(zero, one, bad), 0, fb);
+    /* Normalize and write this work-item's points row-major. The sums are
+     * vector adds in the output precision (fp32 sums of a few hundred
+     * weights would cost ~1e-6 of the point's distance to the centre). */
+    CB_OUTV sv = (CB_OUTV)0;
+    for (uint v = 0; v < nv; v++) sv += CB_CONVERT_OUTV(wv[v]);
+    CB_OUTV fv = sv * CB_CONVERT_OUTV(select(one, zero, bad)); /* bad: 0 */
+    __private OUTT sums[VW], row[VW];
+    VSTOREV(fv, 0, sums);
+    const size_t i0 = g * VW;
+    const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
     for (uint l = 0; l < VW; l++) {
-        size_t i = g * VW + l;
-        if (i >= cnt) break;
-        OUTT s = 0;
-        for (uint v = 0; v < nv; v++) s += (OUTT)wb[v * VW + l];
-        int fl = fb[l] != (REAL)0 || !(s != 0) || !isfinite(s);
-        OUTT rs = fl ? (OUTT)0 : (OUTT)1 / s;
-        __global OUTT *o = out + i * nv;
-        for (uint v = 0; v < nv; v++) o[v] = (OUTT)wb[v * VW + l] * rs;
-        flag[i] = fl;
+        OUTT s = sums[l];
+        int fl = !(s != 0) || !isfinite(s);
+        sums[l] = fl ? (OUTT)0 : raw ? (OUTT)1 : (OUTT)1 / s;
+        if (l < nl) flag[i0 + l] = fl;
+    }
+    /* Row by row of the scratch (contiguous), each into its column of the
+     * VW output rows. */
+    const CB_OUTV rs = CB_CAT(vload, VW)(0, sums);
+    __global OUTT *o = out + i0 * nv;
+    for (uint v = 0; v < nv; v++) {
+        VSTOREV(CB_CONVERT_OUTV(wv[v]) * rs, 0, row);
+        for (uint l = 0; l < nl; l++) o[(size_t)l * nv + v] = row[l];
     }
 }

@@ -8,7 +8,9 @@
  * the fp64 reference, cb_bind_cpu, so the special cases have one
  * implementation. Green points outside the cage keep the device's raw
  * coordinates and get Lipman's extension across the nearest face on the
- * host, exactly as lib/bind_cpu.c does. */
+ * host, exactly as lib/bind_cpu.c does. cb_cl_mvc_unnormalized runs the MVC
+ * kernel in its raw mode (rows not normalized, flagged rows left to the
+ * caller) for interior-distance MVC (lib/imvc.c). */
 #include "cl_internal.h"
 
 #include <math.h>
@@ -237,9 +239,12 @@ static void green_extend(const cb_mesh *cage, const double *normals, const doubl
     row[nv + t] += n[0] * (p[0] - v[0][0]) + n[1] * (p[1] - v[0][1]) + n[2] * (p[2] - v[0][2]);
 }
 
-cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
-                     const cb_bind_options *opt, cb_precision prec, cb_weights *out,
-                     cb_error *err)
+/* cb_bind_cl, or with raw_flag (MVC only) the kernel's unnormalized weights:
+ * rows the kernel flags are left to the caller (raw_flag[i] = 1, row zero)
+ * instead of going through the reference. */
+static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
+                          const cb_bind_options *opt, cb_precision prec, unsigned char *raw_flag,
+                          cb_weights *out, cb_error *err)
 {
     cb_result rc = CB_OK;
     cl_int st;
@@ -367,7 +372,9 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
     const size_t srows = 2 * nv + 1 + (green ? nt + 5 * (size_t)ht[8 * nt] : 4 * (size_t)ht[8 * nt]);
     const size_t sbytes = srows * cp->vw * rs;
     const int local_scr = !e->info.is_gpu && sbytes <= e->local_mem;
-    const size_t lsz_fixed = local_scr ? 1 : LOCAL_SIZE;
+    size_t lsz_fixed = local_scr ? 1 : LOCAL_SIZE;
+    if (e->lsz_override && (!local_scr || sbytes * e->lsz_override <= e->local_mem))
+        lsz_fixed = e->lsz_override;
     const size_t gran = (size_t)cp->vw * lsz_fixed;
     size_t max_m = local_scr ? MAX_CHUNK_PTS : CHUNK_BYTES / (srows * rs);
     if (e->info.max_alloc && max_m > e->info.max_alloc / (ncols * os))
@@ -430,6 +437,10 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
     else CB_CL(clSetKernelArg(k, a++, sizeof dscr, &dscr));
     a++; /* out: per chunk */
     CB_CL(clSetKernelArg(k, a++, sizeof dflag, &dflag));
+    if (!green) {
+        cl_uint uraw = raw_flag != NULL;
+        CB_CL(clSetKernelArg(k, a++, sizeof uraw, &uraw));
+    }
 
     size_t done = 0, reported = 0;
     while (done < npts) {
@@ -460,7 +471,13 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
         CB_CL(clSetKernelArg(k, a_cnt, sizeof ucnt, &ucnt));
         CB_CL(clSetKernelArg(k, a_out, sizeof dout, &dout));
         size_t gsz = mm / cp->vw, lsz = lsz_fixed;
+        /* Finishing around the kernel costs nothing on a CPU device (the
+         * map below blocks anyway) and lets benches time the kernel alone. */
+        CB_CL(clFinish(e->queue));
+        double tk = cb_cl_now();
         CB_CL(clEnqueueNDRangeKernel(e->queue, k, 1, NULL, &gsz, &lsz, 0, NULL, NULL));
+        CB_CL(clFinish(e->queue));
+        e->kernel_s += cb_cl_now() - tk;
         mapped = clEnqueueMapBuffer(e->queue, dout, CL_TRUE, CL_MAP_READ, 0, cnt * ncols * os, 0,
                                     NULL, NULL, &st);
         CB_CL_ST(st, "clEnqueueMapBuffer");
@@ -502,7 +519,12 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
     }
     for (size_t i = 0; i < nout; i++)
         green_extend(cage, normals, pts + 3 * outside[i], tol, out->w + outside[i] * ncols);
-    if (nflag) rc = fallback(cage, pts, flagged, nflag, opt, &reported, npts, stage, out, err);
+    if (raw_flag) {
+        memset(raw_flag, 0, npts);
+        for (size_t i = 0; i < nflag; i++) raw_flag[flagged[i]] = 1;
+    } else if (nflag) {
+        rc = fallback(cage, pts, flagged, nflag, opt, &reported, npts, stage, out, err);
+    }
 
 cleanup:
     if (mapped) {
@@ -525,5 +547,28 @@ cleanup:
         cb_weights_free(out);
         memset(out, 0, sizeof *out);
     }
+    return rc;
+}
+
+cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
+                     const cb_bind_options *opt, cb_precision prec, cb_weights *out,
+                     cb_error *err)
+{
+    return bind_run(e, cage, pts, npts, opt, prec, NULL, out, err);
+}
+
+cb_result cb_cl_mvc_unnormalized(cb_cl_engine *e, const cb_mesh *cage, const double *pts,
+                                 size_t npts, double tol_rel, cb_precision prec, double *w,
+                                 unsigned char *flag, cb_error *err)
+{
+    if (!w || !flag)
+        return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "mvc: NULL output");
+    cb_bind_options o = {0};
+    o.method = CB_METHOD_MVC;
+    o.tol_rel = tol_rel;
+    cb_weights tmp = {0};
+    cb_result rc = bind_run(e, cage, pts, npts, &o, prec, flag, &tmp, err);
+    if (rc == CB_OK && npts) memcpy(w, tmp.w, npts * tmp.ncols * sizeof *w);
+    cb_weights_free(&tmp);
     return rc;
 }

@@ -67,6 +67,13 @@ struct cb_cl_engine {
     char kernel_dir[1024];   /* "" = embedded sources */
     int is_pocl;
     cl_ulong local_mem;      /* CL_DEVICE_LOCAL_MEM_SIZE */
+    /* Tuning hooks for benches (bench/bench_bind.c): extra build options
+     * per precision (set before the program is built) and the seconds spent
+     * in bind kernels alone, accumulated by cb_bind_cl. */
+    char extra_opts[2][256];
+    unsigned vw_override[2]; /* 0: the default vector width */
+    unsigned lsz_override;   /* 0: the default bind work-group size */
+    double kernel_s;
 };
 
 /* Builds (or loads from cache) the program of precision p. */
@@ -80,6 +87,17 @@ cb_result cb_cl_deform_select(cb_cl_engine *e, const cb_weights *w, const cb_mes
                               const double *deformed, size_t nframes, const double *rest_pts,
                               const cb_deform_options *opt, cb_precision prec, int use_kernel,
                               double *out, cb_error *err);
+
+/* Unnormalized MVC weights of npts points (npts x nv, row-major, in the
+ * kernel's scale: w_i = m . X_i / (2 det), proportional to the normalized
+ * row), computed on the device in precision prec; flag[i] = 1 marks a point
+ * the kernel hands back (near a vertex or face, sliver, zero or non-finite
+ * sum; its row is zero): the caller computes those itself. For
+ * interior-distance MVC (lib/imvc.c), which rescales the weights per
+ * vertex before normalizing. */
+cb_result cb_cl_mvc_unnormalized(cb_cl_engine *e, const cb_mesh *cage, const double *pts,
+                                 size_t npts, double tol_rel, cb_precision prec, double *w,
+                                 unsigned char *flag, cb_error *err);
 
 /* Kernel names, for benches and tests that time the raw kernels. */
 extern const char *const cb_cl_kernel_names[CB_K_COUNT];

@@ -449,9 +449,11 @@ cb_result cb_cl_program_get(cb_cl_engine *e, cb_precision p, cb_cl_program **out
     /* CPUs: wide explicit vectors (AVX-512 width); GPUs: SIMT does the
      * vectorizing, so a couple of points per work-item is enough. */
     unsigned vw = e->info.is_gpu ? 2 : (p == CB_PREC_FP64 ? 8 : 16);
+    if (e->vw_override[p]) vw = e->vw_override[p];
     rc = compose_source(e, p, vw, &src, err);
     if (rc != CB_OK) goto cleanup;
-    const char *opts = "-cl-std=CL1.2";
+    char opts[320];
+    snprintf(opts, sizeof opts, "-cl-std=CL1.2 %s", e->extra_opts[p]);
     char bpath[1200] = "";
     if (!e->is_pocl) {
         binary_cache_path(e, src, opts, bpath, sizeof bpath);

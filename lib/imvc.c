@@ -16,7 +16,7 @@
  * default repair here is the smallest weighted change that restores both
  * identities exactly.
  */
-#include "internal.h"
+#include "cl_internal.h"
 
 #include <cblas.h>
 #include <float.h>
@@ -374,20 +374,53 @@ typedef struct imvc_ctx {
     double *lam, *unnorm, *dist, *Q;
     uint8_t *on;       /* per point of the chunk: on the cage surface */
     int euclid_bound;
+    cb_cl_engine *engine; /* NULL: MVC on the CPU */
+    cb_precision prec;
+    double tol_rel;
     size_t clamped, raised;
     double t_mvc, t_product;
 } imvc_ctx;
 
+/* MVC of n points into c->lam, c->unnorm, c->dist, c->on: on the device
+ * where the context has an engine (its flagged points, and only those, from
+ * cb_mvc_point), else cb_mvc_point throughout. */
+static cb_result mvc_rows(imvc_ctx *c, const double *pts, size_t n, cb_error *err)
+{
+    size_t C = c->C;
+    const double *V = c->cage->verts;
+    if (c->engine) {
+        cb_result r = cb_cl_mvc_unnormalized(c->engine, c->cage, pts, n, c->tol_rel, c->prec,
+                                             c->unnorm, c->on, err);
+        if (r != CB_OK) return r;
+    }
+    for (size_t i = 0; i < n; i++) {
+        const double *p = pts + 3 * i;
+        double *lam = c->lam + i * C, *w = c->unnorm + i * C, *d = c->dist + i * C;
+        if (!c->engine || c->on[i]) {
+            c->on[i] = (uint8_t)cb_mvc_point(V, C, c->cage->tris, c->cage->ntris, p, c->tol,
+                                             lam, w, d);
+            continue;
+        }
+        /* The kernel's weights carry 1/|v_j - p| already (as cb_mvc_point's
+         * unnorm, up to a common factor that the normalization removes). */
+        double sum = 0;
+        for (size_t j = 0; j < C; j++) {
+            d[j] = dist3(V + 3 * j, p);
+            sum += w[j];
+        }
+        for (size_t j = 0; j < C; j++) lam[j] = w[j] / sum;
+    }
+    return CB_OK;
+}
+
 /* Normalized modified weights of n points into out (n x C rows). */
-static void modified_weights(imvc_ctx *c, const double *pts, size_t n, double *out,
-                             int count_clamped)
+static cb_result modified_weights(imvc_ctx *c, const double *pts, size_t n, double *out,
+                                  int count_clamped, cb_error *err)
 {
     size_t C = c->C;
     double t0 = now_s();
-    for (size_t i = 0; i < n; i++)
-        c->on[i] = (uint8_t)cb_mvc_point(c->cage->verts, C, c->cage->tris, c->cage->ntris,
-                                         pts + 3 * i, c->tol, c->lam + i * C,
-                                         c->unnorm + i * C, c->dist + i * C);
+    cb_result r = mvc_rows(c, pts, n, err);
+    if (r != CB_OK) return r;
     double t1 = now_s();
     /* Q = Lambda * D (D is symmetric, so row-major storage is fine). */
     cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, (int)n, (int)C, (int)C, 1.0,
@@ -432,6 +465,7 @@ static void modified_weights(imvc_ctx *c, const double *pts, size_t n, double *o
     double t2 = now_s();
     c->t_mvc += t1 - t0;
     c->t_product += t2 - t1;
+    return CB_OK;
 }
 
 /* Solves the 4x4 system G x = b by Gaussian elimination with partial pivoting.
@@ -555,6 +589,9 @@ cb_result cb_bind_imvc(const cb_mesh *cage, const double *pts, size_t npts,
      * D failing to be Euclidean; the floor keeps 1/d finite. */
     c.d2_floor = 1e-12 * cdiag * cdiag;
     c.euclid_bound = !o.no_euclidean_bound;
+    c.engine = o.cl_engine;
+    c.prec = o.cl_precision;
+    c.tol_rel = o.tol_rel;
 
     /* Chunks of points bound the C-wide buffers to about 4 MB each. */
     size_t chunk = (size_t)1 << 19;
@@ -603,7 +640,7 @@ cb_result cb_bind_imvc(const cb_mesh *cage, const double *pts, size_t npts,
             r = cb_fail(err, CB_ERR_CANCELED, "", 0, -1, "imvc: canceled at point %zu", base);
             goto cleanup;
         }
-        modified_weights(&c, P, n, W, 1);
+        if ((r = modified_weights(&c, P, n, W, 1, err))) goto cleanup;
         for (size_t i = 0; i < n; i++) {
             double e = reconstruction(cage->verts, C, W + i * C, P + 3 * i, eps + 3 * i, NULL);
             sum_before += e;
@@ -625,7 +662,7 @@ cb_result cb_bind_imvc(const cb_mesh *cage, const double *pts, size_t npts,
              * time is the correction's. */
             double tm = c.t_mvc, tp = c.t_product;
             memcpy(on0, c.on, n);
-            modified_weights(&c, eps, n, omega, 0);
+            if ((r = modified_weights(&c, eps, n, omega, 0, err))) goto cleanup;
             c.t_mvc = tm;
             c.t_product = tp;
             for (size_t i = 0; i < n; i++)

@@ -410,6 +410,79 @@ static void warming_builds_both_precisions(void **state)
         assert_int_equal(cb_cl_engine_warm(engine, CB_PREC_FP64, &err), CB_ERR_UNSUPPORTED);
 }
 
+/* Interior-distance MVC with its MVC weights from the device kernel
+ * (unnormalized, flagged points from cb_mvc_point) against the CPU path,
+ * all else equal: inside, outside and next to the U and the star cage, with
+ * the exact correction and without one. */
+static double imvc_diff(cage_fn make, cb_imvc_correction corr, cb_precision prec,
+                        double *worst_out)
+{
+    cb_mesh cage = {0};
+    cb_error err = {0};
+    assert_int_equal(make(&cage), CB_OK);
+    size_t n = 700;
+    double *pts = make_points(&cage, 520, n - 520, 0.1, 17);
+    assert_non_null(pts);
+    cb_imvc_options o = {0};
+    o.correction = corr;
+    cb_weights ref = {0}, dev = {0};
+    cb_imvc_report rr = {0}, rd = {0};
+    assert_int_equal(cb_bind_imvc(&cage, pts, n, &o, &ref, &rr, &err), CB_OK);
+    o.cl_engine = engine;
+    o.cl_precision = prec;
+    cb_result r = cb_bind_imvc(&cage, pts, n, &o, &dev, &rd, &err);
+    if (r != CB_OK) fprintf(stderr, "imvc on the device: %s\n", err.message);
+    assert_int_equal(r, CB_OK);
+    assert_int_equal(dev.ncols, ref.ncols);
+    assert_int_equal(dev.method, CB_METHOD_IMVC);
+    /* The same points are on the surface (the kernel hands them over). */
+    assert_int_equal(rd.surface_points, rr.surface_points);
+    assert_true(rr.surface_points > 0);
+    double worst = 0;
+    for (size_t i = 0; i < n * ref.ncols; i++) {
+        double d = fabs(dev.w[i] - ref.w[i]);
+        /* Outside the cage the interior distance comes from (D lambda)_j -
+         * lambda^T D lambda / 2 with large lambda of both signs, which
+         * cancels: fp32 weight errors grow there by orders of magnitude. */
+        if (cb_winding_number(&cage, pts + 3 * (i / ref.ncols)) > 0.5) {
+            if (!(d <= worst)) worst = d;
+        } else if (!(d <= *worst_out)) {
+            *worst_out = d;
+        }
+    }
+    cb_weights_free(&ref);
+    cb_weights_free(&dev);
+    free(pts);
+    cb_mesh_free(&cage);
+    return worst;
+}
+
+static cb_result star2_fixture(cb_mesh *m) { return fx_star_cage(m, 1, 5); }
+
+static void imvc_with_device_mvc_matches_the_cpu_imvc(void **state)
+{
+    (void)state;
+    cage_fn cages[] = {fx_ushape, star2_fixture};
+    const char *names[] = {"U", "star"};
+    cb_imvc_correction corr[] = {CB_IMVC_EXACT, CB_IMVC_NONE};
+    int has64 = cb_cl_engine_device(engine)->fp64;
+    for (int c = 0; c < 2; c++)
+        for (int k = 0; k < 2; k++) {
+            double o32 = 0, o64 = 0;
+            double d32 = imvc_diff(cages[c], corr[k], CB_PREC_FP32, &o32);
+            double d64 = has64 ? imvc_diff(cages[c], corr[k], CB_PREC_FP64, &o64) : 0;
+            printf("  imvc %s (%s): max |w_cl - w_cpu| inside fp32 %.3g, fp64 %.3g; "
+                   "outside fp32 %.3g, fp64 %.3g\n",
+                   names[c], k ? "no correction" : "exact", d32, d64, o32, o64);
+            assert_true(d64 <= 1e-9);
+            assert_true(o64 <= 1e-9);
+            /* fp32 inside: measured 2.3e-5 in the U (points 1e-4 diag off a
+             * face, just outside the kernel's hand-off band), 1.4e-6 in the
+             * star; outside is reported, not bounded (see imvc_diff). */
+            assert_true(d32 <= 1e-4);
+        }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -425,6 +498,7 @@ int main(void)
         cmocka_unit_test(fp32_green_reproduces_points_within_bounds),
         cmocka_unit_test(device_deformation_matches_cb_deform),
         cmocka_unit_test(progress_is_reported_between_chunks_and_cancel_frees_everything),
+        cmocka_unit_test(imvc_with_device_mvc_matches_the_cpu_imvc),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -558,6 +558,10 @@ typedef struct cb_imvc_options {
                                  it comes out shorter, as no path is */
     cb_progress_fn progress;  /* stage "imvc", called between chunks */
     void *progress_user;
+    void *cl_engine;          /* a cb_cl_engine *: the MVC weights of each chunk
+                                 come from its MVC kernel (unnormalized, points
+                                 it flags from cb_mvc_point); NULL = CPU */
+    cb_precision cl_precision; /* of the kernel when cl_engine is set */
 } cb_imvc_options;
 
 typedef struct cb_imvc_report {
@@ -583,8 +587,9 @@ cb_result cb_cage_distances(const cb_mesh *cage, cb_imvc_distance kind,
                             int subdiv, double *D, cb_error *err);
 
 /* Interior-distance MVC weights (out->method = CB_METHOD_IMVC, C columns),
- * fp64 on the CPU (MVC from cb_mvc_point). Points on the cage keep the MVC
- * surface interpolation; exterior points are treated as interior ones. rep
+ * fp64 on the CPU (MVC from cb_mvc_point, or from the OpenCL engine's MVC
+ * kernel when opt->cl_engine is set; the rest stays on the CPU). Points on
+ * the cage keep the MVC surface interpolation; exterior points are treated as interior ones. rep
  * may be NULL. On error or cancel *out is left zeroed. */
 cb_result cb_bind_imvc(const cb_mesh *cage, const double *pts, size_t npts,
                        const cb_imvc_options *opt, cb_weights *out,
