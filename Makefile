@@ -99,6 +99,12 @@ $(API_TEST_BIN): $(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(SERVER_LI
 	@$(if $(Q),echo "  LD      $@")
 	$(Q)$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA) -lcmocka -lcurl $(LIBS_SERVER) -o $@
 
+# HTTP benchmarks (bench/bench_http*.c) link the daemon's objects too.
+HTTP_BENCH_BIN := $(filter $(BUILD)/bench/bench_http%,$(BENCH_BIN))
+$(HTTP_BENCH_BIN): $(BUILD)/bench/%: $(BUILD)/bench/%.o $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(SERVER_LIB_OBJ) $(LIBA) -lcurl $(LIBS_SERVER) -o $@
+
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(SUPPORT_OBJ) $(LIBA)
 	@$(if $(Q),echo "  LD      $@")
 	$(Q)$(CC) $(LDFLAGS) $< $(SUPPORT_OBJ) $(LIBA) -lcmocka $(LIBS_ENGINE) -o $@

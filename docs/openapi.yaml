@@ -2,7 +2,7 @@ openapi: 3.1.0
 info:
   title: cagebind REST API
   version: 0.1.0
-  summary: Precompute cage-based deformation weights (mean value and Green coordinates).
+  summary: Precompute cage-based deformation weights (mean value, Green, harmonic and interior-distance mean value coordinates).
   description: |
     Conventions
     - Every resource lives under /v1; ids of content are "sha256:<64 hex>" of
@@ -176,13 +176,41 @@ paths:
               properties:
                 mesh: {type: string, description: a mesh id}
                 cage: {type: string, description: a cage id}
-                method: {type: string, enum: [mvc, green]}
+                method: {type: string, enum: [mvc, green, harmonic, imvc]}
                 precision: {type: string, enum: [fp32, fp64], default: fp64}
                 params:
-                  type: object
-                  additionalProperties: false
-                  properties:
-                    tol_rel: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+                  description: |
+                    Per method; validated strictly: an unknown key or a bad
+                    value is 422 (unknown-parameter / bad-parameter) naming
+                    params.<key>. For harmonic and imvc the stored params
+                    (and the binding id) have every default filled in, so {}
+                    and the explicit defaults are the same binding.
+                    mvc, green: tol_rel. harmonic (Joshi et al. 2007, regular
+                    grid; on the OpenCL device when there is one, else, or
+                    for solver cg, on the CPU; the job's device says which):
+                    resolution, tolerance, solver, boundary, correction. imvc
+                    (interior-distance MVC): distance, correction.
+                  oneOf:
+                    - title: mvc, green
+                      type: object
+                      additionalProperties: false
+                      properties:
+                        tol_rel: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+                    - title: harmonic
+                      type: object
+                      additionalProperties: false
+                      properties:
+                        resolution: {type: integer, minimum: 16, maximum: 256, default: 64, description: grid cells along the longest side}
+                        tolerance: {type: number, minimum: 1.0e-12, maximum: 0.1, default: 1.0e-6, description: relative residual}
+                        solver: {type: string, enum: [multigrid, cg, jacobi], default: multigrid}
+                        boundary: {type: string, enum: [hat, linear], default: hat}
+                        correction: {type: string, enum: [none, exact], default: none}
+                    - title: imvc
+                      type: object
+                      additionalProperties: false
+                      properties:
+                        distance: {type: string, enum: [edges, surface], default: edges}
+                        correction: {type: string, enum: [exact, thesis, none], default: exact}
       responses:
         "202":
           description: Job queued (or the same job already queued/running). Location /v1/jobs/{id}.
@@ -229,6 +257,20 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
+    head:
+      summary: The headers of the weights download (Content-Length, ETag, X-Uncompressed-Length), no body.
+      description: |
+        Same parameters and headers as GET, so a client can size its buffer
+        or check its copy (If-None-Match: 304) before downloading.
+      parameters:
+        - {name: dtype, in: query, schema: {type: string, enum: [f32, f64], default: f64}}
+        - {name: part, in: query, schema: {type: string, enum: [phi, psi]}}
+      responses:
+        "200": {description: Headers of the .npy}
+        "304": {description: Not modified}
+        "400": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+        "422": {$ref: "#/components/responses/Problem"}
   /v1/bindings/{id}/deform:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -243,6 +285,9 @@ paths:
         (N, 3) or (F, N, 3) following the input, dtype=f32|f64 (default f64).
         Several frames need format=npy (422). N x F above --max-deform
         (default 20,000,000) is 413.
+        The binding's weights and rest cage stay in an in-memory LRU
+        (--weights-cache BYTES, default 1G) after the first deform; the
+        X-Weights-Cache header says hit or miss.
       parameters:
         - {name: format, in: query, schema: {type: string, enum: [obj, off, ply, npy]}}
         - {name: dtype, in: query, schema: {type: string, enum: [f32, f64]}}
@@ -376,5 +421,18 @@ components:
         psi: {type: integer}
         weights: {type: object}
         quality: {type: object, description: cb_quality_json}
+        report:
+          type: object
+          description: |
+            harmonic and imvc only: the method's report (cb_harmonic_report:
+            grid [nx, ny, nz], cell, cells_interior/boundary/exterior,
+            memory_bytes, levels, iterations, fine_sweeps, residual,
+            max_change, thesis_stop_iteration, thesis_stop_residual,
+            outside_points, drift_max, recon_err_max_rel, on_device, threads,
+            seconds {classify, boundary, solve, sample}; cb_imvc_report:
+            negative_eigenvalues, negative_eig_mass, clamped, raised,
+            surface_points, err_before_mean/max(_rel), err_after_mean/max,
+            pou_after_max, seconds {distances, mvc, product, correction}).
+            Numbers that do not apply are null.
         created: {type: string, format: date-time}
         job: {type: string}

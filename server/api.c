@@ -7,6 +7,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <jansson.h>
+#include <math.h>
 #include <microhttpd.h>
 #include <openssl/evp.h>
 #include <stdlib.h>
@@ -532,12 +533,111 @@ static void binding_id(const char *mesh, const char *cage, const char *method,
     free(buf);
 }
 
+/* Bind parameters: validated strictly (an unknown key or a bad value is a
+ * 422 naming params.<key>) and returned with every default filled in, so
+ * that {} and the explicit defaults hash to the same binding id. MVC and
+ * Green keep their one optional key (tol_rel) as given: their ids predate
+ * defaults being filled and must not change. */
+typedef struct param_spec {
+    const char *key;
+    int kind;                   /* 0 integer, 1 number, 2 one of choices */
+    double lo, hi;
+    const char *choices[4];     /* kind 2; the first is the default */
+    double def;                 /* kinds 0, 1; NAN: no default (omitted) */
+    const char *range;          /* how the message spells the range */
+} param_spec;
+
+static const param_spec harmonic_params[] = {
+    {"resolution", 0, 16, 256, {NULL}, 64, "an integer in 16..256"},
+    {"tolerance", 1, 1e-12, 0.1, {NULL}, 1e-6, "a number in [1e-12, 0.1]"},
+    {"solver", 2, 0, 0, {"multigrid", "cg", "jacobi", NULL}, 0, "one of multigrid, cg, jacobi"},
+    {"boundary", 2, 0, 0, {"hat", "linear", NULL}, 0, "one of hat, linear"},
+    {"correction", 2, 0, 0, {"none", "exact", NULL}, 0, "one of none, exact"},
+};
+static const param_spec imvc_params[] = {
+    {"distance", 2, 0, 0, {"edges", "surface", NULL}, 0, "one of edges, surface"},
+    {"correction", 2, 0, 0, {"exact", "thesis", "none", NULL}, 0, "one of exact, thesis, none"},
+};
+static const param_spec affine_params[] = {
+    {"tol_rel", 1, 0, 1, {NULL}, NAN, "a number in (0, 1)"},
+};
+
+static json_t *canonical_params(cb_method m, json_t *params, const char **slug, char *msg,
+                                size_t cap)
+{
+    const param_spec *spec = affine_params;
+    size_t n = 1;
+    if (m == CB_METHOD_HARMONIC)
+        spec = harmonic_params, n = sizeof harmonic_params / sizeof harmonic_params[0];
+    else if (m == CB_METHOD_IMVC)
+        spec = imvc_params, n = sizeof imvc_params / sizeof imvc_params[0];
+    *slug = NULL;
+    json_t *out = json_object();
+    if (!out)
+        return NULL;
+    const char *key;
+    json_t *val;
+    json_object_foreach(params, key, val) {
+        size_t i = 0;
+        while (i < n && strcmp(spec[i].key, key) != 0)
+            i++;
+        if (i == n) {
+            char known[160] = "";
+            for (size_t k = 0; k < n; k++)
+                snprintf(known + strlen(known), sizeof known - strlen(known), "%s%s",
+                         k ? ", " : "", spec[k].key);
+            snprintf(msg, cap, "field 'params': unknown parameter '%s' (params.%s) for method %s "
+                     "(known: %s)", key, key, cb_method_name(m), known);
+            *slug = "unknown-parameter";
+            goto bad;
+        }
+        const param_spec *ps = &spec[i];
+        int ok = 0;
+        if (ps->kind == 0) {
+            json_int_t v = json_is_integer(val) ? json_integer_value(val) : 0;
+            ok = json_is_integer(val) && v >= (json_int_t)ps->lo && v <= (json_int_t)ps->hi;
+        } else if (ps->kind == 1) {
+            double v = json_is_number(val) ? json_number_value(val) : NAN;
+            /* tol_rel's range is open, the others closed. */
+            ok = isnan(ps->def) ? v > ps->lo && v < ps->hi : v >= ps->lo && v <= ps->hi;
+            if (ok) /* integers are numbers too; one spelling per value */
+                val = json_real(v);
+            else
+                val = NULL;
+        } else {
+            const char *v = json_string_value(val);
+            for (int c = 0; v && ps->choices[c]; c++)
+                ok |= strcmp(v, ps->choices[c]) == 0;
+        }
+        if (!ok) {
+            snprintf(msg, cap, "params.%s must be %s", key, ps->range);
+            *slug = "bad-parameter";
+            goto bad;
+        }
+        if (ps->kind == 1 ? json_object_set_new(out, key, val) : json_object_set(out, key, val))
+            goto oom;
+    }
+    for (size_t i = 0; i < n && spec != affine_params; i++) {
+        if (json_object_get(out, spec[i].key))
+            continue;
+        json_t *d = spec[i].kind == 0 ? json_integer((json_int_t)spec[i].def)
+                  : spec[i].kind == 1 ? json_real(spec[i].def) : json_string(spec[i].choices[0]);
+        if (json_object_set_new(out, spec[i].key, d))
+            goto oom;
+    }
+    return out;
+bad:
+oom:
+    json_decref(out);
+    return NULL;
+}
+
 static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
 {
     (void)eng;
     char *text = NULL, *canon = NULL;
     size_t len = 0;
-    json_t *root = NULL;
+    json_t *root = NULL, *cparams = NULL;
     json_error_t je;
     cbd_job_row req, job;
     memset(&req, 0, sizeof req);
@@ -595,9 +695,9 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
         goto cleanup;
     }
     cb_method m = cb_method_from_name(method);
-    if (m != CB_METHOD_MVC && m != CB_METHOD_GREEN) {
+    if (m == CB_METHOD_NONE) {
         cbd_reply_problem(rp, rq, 422, "unknown-method", "field 'method': '%s' is not supported by "
-                          "this server (supported: mvc, green)", method);
+                          "this server (supported: mvc, green, harmonic, imvc)", method);
         goto cleanup;
     }
     if (strcmp(precision, "fp32") && strcmp(precision, "fp64")) {
@@ -605,20 +705,13 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                           "or fp64", precision);
         goto cleanup;
     }
-    if (params) {
-        json_object_foreach(params, key, val) {
-            if (strcmp(key, "tol_rel") != 0) {
-                cbd_reply_problem(rp, rq, 422, "unknown-parameter", "field 'params': unknown "
-                                  "parameter '%s' for method %s (known: tol_rel)", key, method);
-                goto cleanup;
-            }
-            double t = json_is_number(val) ? json_number_value(val) : -1;
-            if (!(t > 0 && t < 1)) {
-                cbd_reply_problem(rp, rq, 422, "bad-parameter", "field 'params.tol_rel' must be "
-                                  "a number in (0, 1)");
-                goto cleanup;
-            }
-        }
+    char pmsg[400];
+    const char *pslug = NULL;
+    cparams = canonical_params(m, params, &pslug, pmsg, sizeof pmsg);
+    if (!cparams) {
+        cbd_reply_problem(rp, rq, pslug ? 422 : 500, pslug ? pslug : "internal", "%s",
+                          pslug ? pmsg : "out of memory");
+        goto cleanup;
     }
     const char *fields[2] = {"mesh", "cage"}, *ids[2] = {mesh, cage};
     for (int i = 0; i < 2; i++) {
@@ -631,7 +724,7 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
             goto cleanup;
         }
     }
-    canon = json_dumps(params ? params : json_object(), JSON_COMPACT | JSON_SORT_KEYS);
+    canon = json_dumps(cparams, JSON_COMPACT | JSON_SORT_KEYS);
     if (!canon) {
         cbd_reply_problem(rp, rq, 500, "internal", "out of memory");
         goto cleanup;
@@ -671,6 +764,7 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     }
 cleanup:
     cbd_job_row_free(&job);
+    json_decref(cparams);
     json_decref(root);
     free(canon);
     free(text);
@@ -708,6 +802,8 @@ static void h_delete_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     (void)eng;
     const char *id = rq->params[0];
     int r = valid_id(id) ? cbd_store_binding_delete(cbd_server_store(rq->srv), id) : 1;
+    if (r == 0)
+        cbd_wcache_drop(cbd_server_wcache(rq->srv), id);
     if (r == 0)
         cbd_reply_body(rp, 204, "", NULL, 0);
     else if (r == 1)
@@ -974,6 +1070,26 @@ static int load_weights(cbd_store *store, const cbd_binding_row *b, cb_method m,
     return 0;
 }
 
+/* Cache loader: the binding's f64 weights and its rest cage. */
+typedef struct wload_ctx {
+    cbd_store *store;
+    const cbd_binding_row *b;
+    cb_method method;
+} wload_ctx;
+
+static int wload(void *user, cb_weights *w, cb_mesh *cage)
+{
+    wload_ctx *c = user;
+    cb_error err;
+    if (cbd_load_mesh(c->store, c->b->cage, 1, 0, cage, &err) != CB_OK)
+        return -1;
+    if (load_weights(c->store, c->b, c->method, w)) {
+        cb_mesh_free(cage);
+        return -1;
+    }
+    return 0;
+}
+
 static int has_npy_magic(const void *data, size_t size)
 {
     return size >= 6 && memcmp(data, "\x93NUMPY", 6) == 0;
@@ -984,8 +1100,8 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     cbd_store *store = cbd_server_store(rq->srv);
     const cbd_config *cfg = cbd_server_config(rq->srv);
     cbd_binding_row b;
-    cb_mesh rest, mesh, defm, outm;
-    cb_weights w;
+    cb_mesh mesh, defm, outm;
+    cbd_wentry *went = NULL;
     cb_error err;
     void *data = NULL;
     size_t size = 0;
@@ -995,10 +1111,8 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     json_t *mj = NULL;
     void *obuf = NULL;
     size_t olen = 0;
-    memset(&rest, 0, sizeof rest);
     memset(&mesh, 0, sizeof mesh);
     memset(&defm, 0, sizeof defm);
-    memset(&w, 0, sizeof w);
     memset(&err, 0, sizeof err);
     if (get_binding(rq, rp, &b))
         goto cleanup;
@@ -1100,17 +1214,21 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                           N, nframes, cfg->max_deform);
         goto cleanup;
     }
-    if (cbd_load_mesh(store, b.cage, 1, 0, &rest, &err) != CB_OK ||
-        load_weights(store, &b, method, &w)) {
+    wload_ctx wl = {store, &b, method};
+    int hit = 0;
+    went = cbd_wcache_acquire(cbd_server_wcache(rq->srv), b.id, b.weights, wload, &wl, &hit);
+    if (!went) {
         cbd_reply_problem(rp, rq, 500, "store-failed", "cannot load the binding's cage or weights");
         goto cleanup;
     }
+    cbd_reply_header(rp, "X-Weights-Cache", "%s", hit ? "hit" : "miss");
     out = malloc(nframes * N * 3 * sizeof(double));
     if (!out) {
         cbd_reply_problem(rp, rq, 507, "no-memory", "cannot allocate %zu x %zu x 3 doubles", nframes, N);
         goto cleanup;
     }
-    if (cbd_engine_deform(eng, &w, &rest, frames, nframes, out, &err) != CB_OK) {
+    if (cbd_engine_deform(eng, cbd_wentry_weights(went), cbd_wentry_cage(went), frames, nframes,
+                          out, &err) != CB_OK) {
         cbd_reply_problem(rp, rq, 500, "deform-failed", "%s", err.message);
         goto cleanup;
     }
@@ -1160,8 +1278,7 @@ cleanup:
     json_decref(meta);
     free(out);
     free(frames);
-    cb_weights_free(&w);
-    cb_mesh_free(&rest);
+    cbd_wcache_release(cbd_server_wcache(rq->srv), went);
     cb_mesh_free(&mesh);
     cb_mesh_free(&defm);
     cbd_unmap_file(data, size);
@@ -1188,6 +1305,7 @@ static const cbd_route routes[] = {
     {"GET", "/v1/bindings/{id}", h_get_binding, 0, 0},
     {"DELETE", "/v1/bindings/{id}", h_delete_binding, 0, 0},
     {"GET", "/v1/bindings/{id}/weights", h_get_weights, 0, 0},
+    {"HEAD", "/v1/bindings/{id}/weights", h_get_weights, 0, 0},
     {"POST", "/v1/bindings/{id}/deform", h_deform, SIZE_MAX, CBD_ROUTE_OFFLOAD},
     {"GET", "/v1/jobs", h_list_jobs, 0, 0},
     {"GET", "/v1/jobs/{id}", h_get_job, 0, 0},

@@ -6,6 +6,7 @@
  *   engine.c   the one seam to the engine: bind / deform (CPU now, OpenCL later)
  *   pool.c     worker threads for offloaded request work (parse, deform)
  *   jobs.c     the bind job queue and its workers
+ *   wcache.c   in-memory LRU of loaded weights (deform requests)
  *   http.c     libmicrohttpd plumbing: routing, uploads, replies, metrics
  *   api.c      the REST v1 handlers and the route table
  *
@@ -46,7 +47,7 @@ void cbd_rfc3339(double t, char out[32]);
 /* ------------------------------------------------------------- config.c */
 
 typedef struct cbd_config {
-    char listen_host[64];   /* IPv4 dotted quad */
+    char listen_host[64];   /* IPv4 dotted quad or IPv6 address (no brackets) */
     int port;               /* 0 = pick a free port */
     char data_dir[1024];
     int workers;            /* bind job workers */
@@ -57,6 +58,7 @@ typedef struct cbd_config {
     size_t max_cage_vertices;
     size_t max_queue;       /* queued (not running) bind jobs */
     size_t max_deform;      /* points x frames of one synchronous deform */
+    size_t weights_cache;   /* bytes of loaded weights kept (0 = no cache) */
     int log_level;
     char openapi[1024];     /* path of openapi.yaml; "" = search */
     char engine[16];        /* "auto" | "cpu" | "opencl" */
@@ -181,6 +183,19 @@ cb_result cbd_engine_bind(cbd_engine *e, const cb_mesh *cage,
 cb_result cbd_engine_deform(cbd_engine *e, const cb_weights *w,
                             const cb_mesh *rest_cage, const double *deformed,
                             size_t nframes, double *out, cb_error *err);
+/* Harmonic coordinates: on the engine's OpenCL device when it has one (the
+ * grid is fp32 either way), on the CPU when there is none or the device
+ * answers CB_ERR_UNSUPPORTED (e.g. solver cg); last_device says which. */
+cb_result cbd_engine_bind_harmonic(cbd_engine *e, const cb_mesh *cage,
+                                   const double *pts, size_t npts,
+                                   cb_harmonic_options *opt, cb_weights *out,
+                                   cb_harmonic_report *rep, cb_error *err);
+/* Interior-distance MVC: MVC parts from the device kernel in precision prec
+ * when the engine has a device for it, else all on the CPU. */
+cb_result cbd_engine_bind_imvc(cbd_engine *e, const cb_mesh *cage,
+                               const double *pts, size_t npts, cbd_precision prec,
+                               cb_imvc_options *opt, cb_weights *out,
+                               cb_imvc_report *rep, cb_error *err);
 /* JSON array text of the devices this build can use (malloc'ed). */
 char *cbd_engine_devices_json(const char *pref);
 
@@ -236,6 +251,35 @@ cb_result cbd_load_mesh(cbd_store *s, const char *id, int is_cage,
                         size_t max_vertices, cb_mesh *out, cb_error *err);
 /* A fresh job id ("job-" and 24 hex digits). */
 void cbd_new_job_id(char out[48]);
+
+/* ------------------------------------------------------------- wcache.c */
+
+typedef struct cbd_wcache cbd_wcache;
+typedef struct cbd_wentry cbd_wentry;
+
+typedef struct cbd_wcache_info {
+    size_t capacity, bytes, entries;
+    unsigned long long hits, misses, evictions;
+} cbd_wcache_info;
+
+/* Fills the weights and the rest cage of a binding; 0 on success. */
+typedef int (*cbd_wload_fn)(void *user, cb_weights *w, cb_mesh *cage);
+
+cbd_wcache *cbd_wcache_create(size_t cap_bytes);
+/* All references must have been released. */
+void cbd_wcache_free(cbd_wcache *c);
+/* A referenced entry for (binding, weights blob), loading it on a miss
+ * (outside the lock). NULL when loading failed. *hit: 1 when cached. */
+cbd_wentry *cbd_wcache_acquire(cbd_wcache *c, const char *binding,
+                               const char *blob, cbd_wload_fn load, void *user,
+                               int *hit);
+const cb_weights *cbd_wentry_weights(const cbd_wentry *e);
+const cb_mesh *cbd_wentry_cage(const cbd_wentry *e);
+/* Returns the reference; an evicted entry is freed with its last one. */
+void cbd_wcache_release(cbd_wcache *c, cbd_wentry *e);
+/* Evicts the entries of a binding (it was deleted). */
+void cbd_wcache_drop(cbd_wcache *c, const char *binding);
+void cbd_wcache_stats(cbd_wcache *c, cbd_wcache_info *out);
 
 /* --------------------------------------------------------------- http.c */
 
@@ -313,6 +357,7 @@ int cbd_etag_matches(const cbd_request *rq, const char *etag);
 /* Accessors for handlers. */
 cbd_store *cbd_server_store(cbd_server *s);
 cbd_jobs *cbd_server_jobs(cbd_server *s);
+cbd_wcache *cbd_server_wcache(cbd_server *s);
 const cbd_config *cbd_server_config(cbd_server *s);
 char *cbd_server_metrics_text(cbd_server *s);
 const char *cbd_server_openapi(cbd_server *s); /* NULL when not found */

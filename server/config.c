@@ -24,6 +24,7 @@ void cbd_config_defaults(cbd_config *c)
     c->max_cage_vertices = 20000;
     c->max_queue = 64;
     c->max_deform = 20000000;
+    c->weights_cache = (size_t)1 << 30;
     c->log_level = CBD_LOG_INFO;
     snprintf(c->engine, sizeof c->engine, "auto");
 }
@@ -123,6 +124,15 @@ int cbd_config_set(cbd_config *c, const char *key, const char *value,
             *sizes[i].dst = sz;
             return 0;
         }
+    if (strcmp(key, "weights-cache") == 0) { /* 0 is allowed: no cache */
+        if (parse_size(value, &sz)) {
+            snprintf(msg, cap, "--weights-cache: expected a byte count (suffix k, M, G allowed), "
+                     "got '%s'", value);
+            return -1;
+        }
+        c->weights_cache = sz;
+        return 0;
+    }
     if (strcmp(key, "log-level") == 0) {
         int l = cbd_log_level_from_name(value);
         if (l < 0) {
@@ -202,6 +212,8 @@ void cbd_config_usage(FILE *f)
 "  --max-cage-vertices N     largest cage, vertices (default 20000) -> 422\n"
 "  --max-queue N             queued bind jobs before 429 (default 64)\n"
 "  --max-deform N            points x frames of one deform request (default 20000000) -> 413\n"
+"  --weights-cache BYTES     loaded weights kept in memory for deform requests,\n"
+"                            least recently used evicted first (default 1G; 0: none)\n"
 "  --engine auto|cpu|opencl  compute engine (default auto: OpenCL when a device\n"
 "                            exists and the build has it, else the CPU reference)\n"
 "  --openapi FILE            OpenAPI document served at /v1/openapi.yaml (default:\n"

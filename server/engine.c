@@ -24,6 +24,7 @@ struct cbd_engine {
     int cl_fp64;
     char dev32[192], dev64[192];
     const char *last;    /* what the last bind ran on */
+    char lastbuf[64];    /* for a device string made up per bind */
 };
 
 cbd_engine *cbd_engine_create(const char *pref, const char *cache_dir)
@@ -124,6 +125,53 @@ cb_result cbd_engine_deform(cbd_engine *e, const cb_weights *w, const cb_mesh *r
 {
     (void)e;
     return cb_deform(w, rest_cage, deformed, nframes, NULL, NULL, out, err);
+}
+
+cb_result cbd_engine_bind_harmonic(cbd_engine *e, const cb_mesh *cage, const double *pts,
+                                   size_t npts, cb_harmonic_options *opt, cb_weights *out,
+                                   cb_harmonic_report *rep, cb_error *err)
+{
+    opt->cl_engine = NULL;
+    if (e->cl) {
+        /* The device solve keeps its grid in fp32 like the CPU one, so any
+         * device with the OpenCL engine qualifies, fp64 or not. */
+        opt->cl_engine = e->cl;
+        e->last = e->dev32;
+        cb_result r = cb_bind_harmonic(cage, pts, npts, opt, out, rep, err);
+        if (r != CB_ERR_UNSUPPORTED && r != CB_ERR_OPENCL)
+            return r;
+        cbd_log(CBD_LOG_INFO, "msg=\"harmonic solve not on the device, running on the CPU\" "
+                "error=\"%s\"", err ? err->message : "");
+        snprintf(e->lastbuf, sizeof e->lastbuf, "cpu (%s: no OpenCL %s solve)",
+                 r == CB_ERR_UNSUPPORTED ? "unsupported" : "device failed",
+                 opt->solver == CB_SOLVER_CG ? "cg" : opt->solver == CB_SOLVER_JACOBI ? "jacobi"
+                                                                               : "multigrid");
+        opt->cl_engine = NULL;
+        e->last = e->lastbuf;
+        return cb_bind_harmonic(cage, pts, npts, opt, out, rep, err);
+    }
+    e->last = "cpu";
+    return cb_bind_harmonic(cage, pts, npts, opt, out, rep, err);
+}
+
+cb_result cbd_engine_bind_imvc(cbd_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
+                               cbd_precision prec, cb_imvc_options *opt, cb_weights *out,
+                               cb_imvc_report *rep, cb_error *err)
+{
+    opt->cl_engine = NULL;
+    if (e->cl && (prec == CBD_FP32 || e->cl_fp64)) {
+        opt->cl_engine = e->cl;
+        opt->cl_precision = prec == CBD_FP32 ? CB_PREC_FP32 : CB_PREC_FP64;
+        e->last = prec == CBD_FP32 ? e->dev32 : e->dev64;
+        cb_result r = cb_bind_imvc(cage, pts, npts, opt, out, rep, err);
+        if (r != CB_ERR_UNSUPPORTED && r != CB_ERR_OPENCL)
+            return r;
+        cbd_log(CBD_LOG_WARN, "msg=\"OpenCL imvc failed, retrying on the CPU\" error=\"%s\"",
+                err ? err->message : "");
+        opt->cl_engine = NULL;
+    }
+    e->last = "cpu-fp64";
+    return cb_bind_imvc(cage, pts, npts, opt, out, rep, err);
 }
 
 char *cbd_engine_devices_json(const char *pref)

@@ -32,6 +32,7 @@ struct cbd_server {
     cbd_store *store;
     cbd_jobs *jobs;
     cbd_pool *pool;
+    cbd_wcache *wcache;
     struct MHD_Daemon *mhd;
     int port;
     char *openapi;
@@ -67,6 +68,7 @@ typedef struct conn_state {
 
 cbd_store *cbd_server_store(cbd_server *s) { return s->store; }
 cbd_jobs *cbd_server_jobs(cbd_server *s) { return s->jobs; }
+cbd_wcache *cbd_server_wcache(cbd_server *s) { return s->wcache; }
 const cbd_config *cbd_server_config(cbd_server *s) { return &s->cfg; }
 int cbd_server_port(const cbd_server *s) { return s->port; }
 
@@ -262,6 +264,20 @@ char *cbd_server_metrics_text(cbd_server *s)
     sb_printf(&b, "# HELP cagebind_store_bytes Bytes of stored blobs.\n"
                   "# TYPE cagebind_store_bytes gauge\ncagebind_store_bytes %lld\n",
               cbd_store_bytes(s->store));
+    cbd_wcache_info wi;
+    cbd_wcache_stats(s->wcache, &wi);
+    sb_printf(&b, "# HELP cagebind_weights_cache_bytes Bytes of weights held by the deform cache.\n"
+                  "# TYPE cagebind_weights_cache_bytes gauge\ncagebind_weights_cache_bytes %zu\n"
+                  "# HELP cagebind_weights_cache_entries Bindings held by the deform cache.\n"
+                  "# TYPE cagebind_weights_cache_entries gauge\ncagebind_weights_cache_entries %zu\n"
+                  "# HELP cagebind_weights_cache_requests_total Deform cache lookups by result.\n"
+                  "# TYPE cagebind_weights_cache_requests_total counter\n"
+                  "cagebind_weights_cache_requests_total{result=\"hit\"} %llu\n"
+                  "cagebind_weights_cache_requests_total{result=\"miss\"} %llu\n"
+                  "# HELP cagebind_weights_cache_evictions_total Entries evicted from the deform cache.\n"
+                  "# TYPE cagebind_weights_cache_evictions_total counter\n"
+                  "cagebind_weights_cache_evictions_total %llu\n",
+              wi.bytes, wi.entries, wi.hits, wi.misses, wi.evictions);
     sb_printf(&b, "# HELP cagebind_ready 1 once the workers are warmed up.\n"
                   "# TYPE cagebind_ready gauge\ncagebind_ready %d\n", cbd_server_ready(s));
     if (b.oom) {
@@ -677,7 +693,8 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     cbd_jobs_limits lim = {cfg->max_vertices, cfg->max_cage_vertices, cfg->max_queue};
     s->jobs = cbd_jobs_start(s->store, cfg->workers, cfg->engine, &lim, on_job_done, s);
     s->pool = cbd_pool_create(cfg->request_workers, cfg->engine);
-    if (!s->jobs || !s->pool) {
+    s->wcache = cbd_wcache_create(cfg->weights_cache);
+    if (!s->jobs || !s->pool || !s->wcache) {
         snprintf(msg, cap, "cannot start worker threads");
         goto fail;
     }
@@ -737,6 +754,7 @@ void cbd_server_stop(cbd_server *s)
     if (s->mhd)
         MHD_stop_daemon(s->mhd);
     cbd_jobs_stop(s->jobs);
+    cbd_wcache_free(s->wcache); /* after the pool: no deform holds an entry */
     cbd_store_close(s->store);
     free(s->openapi);
     free(s->counts);

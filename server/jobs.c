@@ -6,6 +6,7 @@
 #include "cbd.h"
 
 #include <jansson.h>
+#include <math.h>
 #include <openssl/evp.h>
 #include <openssl/rand.h>
 #include <stdlib.h>
@@ -183,6 +184,87 @@ cleanup:
     return rc;
 }
 
+/* ------------------------------------------------ method parameters */
+
+/* api.c validated the params and filled in every default, so a missing or
+ * odd key here can only come from an old store row: zero means default. */
+static const char *param_str(json_t *params, const char *key)
+{
+    const char *v = json_string_value(json_object_get(params, key));
+    return v ? v : "";
+}
+
+static void harmonic_options(json_t *params, cb_harmonic_options *o)
+{
+    memset(o, 0, sizeof *o);
+    json_t *res = json_object_get(params, "resolution"), *tol = json_object_get(params, "tolerance");
+    if (json_is_integer(res))
+        o->resolution = (int)json_integer_value(res);
+    if (json_is_number(tol))
+        o->tolerance = json_number_value(tol);
+    const char *solver = param_str(params, "solver");
+    o->solver = strcmp(solver, "cg") == 0 ? CB_SOLVER_CG
+              : strcmp(solver, "jacobi") == 0 ? CB_SOLVER_JACOBI : CB_SOLVER_MULTIGRID;
+    o->linear_boundary = strcmp(param_str(params, "boundary"), "linear") == 0;
+    o->exact_correction = strcmp(param_str(params, "correction"), "exact") == 0;
+}
+
+static void imvc_options(json_t *params, cb_imvc_options *o)
+{
+    memset(o, 0, sizeof *o);
+    o->distance = strcmp(param_str(params, "distance"), "surface") == 0 ? CB_IMVC_SURFACE
+                                                                        : CB_IMVC_EDGES;
+    const char *c = param_str(params, "correction");
+    o->correction = strcmp(c, "thesis") == 0 ? CB_IMVC_THESIS
+                  : strcmp(c, "none") == 0 ? CB_IMVC_NONE : CB_IMVC_EXACT;
+}
+
+/* A report number; NaN or Inf (a figure that does not apply) is null, which
+ * jansson would otherwise refuse and lose the whole object. */
+static json_t *num(double x)
+{
+    return isfinite(x) ? json_real(x) : json_null();
+}
+
+static json_t *harmonic_report_json(const cb_harmonic_report *r)
+{
+    return json_pack("{s:[i,i,i], s:o, s:I, s:I, s:I, s:I, s:i, s:i, s:o, s:o, s:o, s:i,"
+                     " s:o, s:I, s:o, s:o, s:b, s:i, s:{s:o, s:o, s:o, s:o}}",
+                     "grid", r->nx, r->ny, r->nz, "cell", num(r->cell),
+                     "cells_interior", (json_int_t)r->cells_interior,
+                     "cells_boundary", (json_int_t)r->cells_boundary,
+                     "cells_exterior", (json_int_t)r->cells_exterior,
+                     "memory_bytes", (json_int_t)r->memory_bytes, "levels", r->levels,
+                     "iterations", r->iterations, "fine_sweeps", num(r->fine_sweeps),
+                     "residual", num(r->residual), "max_change", num(r->max_change),
+                     "thesis_stop_iteration", r->thesis_stop_iteration,
+                     "thesis_stop_residual", num(r->thesis_stop_residual),
+                     "outside_points", (json_int_t)r->outside_points,
+                     "drift_max", num(r->drift_max), "recon_err_max_rel", num(r->recon_err_max_rel),
+                     "on_device", r->on_device, "threads", r->threads,
+                     "seconds", "classify", num(r->t_classify), "boundary", num(r->t_boundary),
+                     "solve", num(r->t_solve), "sample", num(r->t_sample));
+}
+
+static json_t *imvc_report_json(const cb_imvc_report *r)
+{
+    return json_pack("{s:I, s:o, s:I, s:I, s:I, s:o, s:o, s:o, s:o, s:o, s:o, s:o,"
+                     " s:{s:o, s:o, s:o, s:o}}",
+                     "negative_eigenvalues", (json_int_t)r->negative_eigenvalues,
+                     "negative_eig_mass", num(r->negative_eig_mass),
+                     "clamped", (json_int_t)r->clamped, "raised", (json_int_t)r->raised,
+                     "surface_points", (json_int_t)r->surface_points,
+                     "err_before_mean", num(r->err_before_mean),
+                     "err_before_max", num(r->err_before_max),
+                     "err_before_mean_rel", num(r->err_before_mean_rel),
+                     "err_before_max_rel", num(r->err_before_max_rel),
+                     "err_after_mean", num(r->err_after_mean),
+                     "err_after_max", num(r->err_after_max),
+                     "pou_after_max", num(r->pou_after_max),
+                     "seconds", "distances", num(r->t_distances), "mvc", num(r->t_mvc),
+                     "product", num(r->t_product), "correction", num(r->t_correction));
+}
+
 static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
 {
     cbd_store *store = jobs->store;
@@ -192,7 +274,7 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
     cb_error err;
     cb_quality q;
     char *qjson = NULL;
-    json_t *params = NULL, *meta = NULL;
+    json_t *params = NULL, *meta = NULL, *report = NULL;
     memset(&mesh, 0, sizeof mesh);
     memset(&cage, 0, sizeof cage);
     memset(&w, 0, sizeof w);
@@ -236,8 +318,30 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
     if (tol && json_is_number(tol))
         tol_rel = json_number_value(tol);
     cb_method method = cb_method_from_name(row.method);
-    r = cbd_engine_bind(eng, &cage, mesh.verts, mesh.nverts, method, prec, tol_rel, on_progress,
-                        sl, &w, &err);
+    if (method == CB_METHOD_HARMONIC) {
+        cb_harmonic_options ho;
+        cb_harmonic_report hr;
+        harmonic_options(params, &ho);
+        ho.progress = on_progress;
+        ho.progress_user = sl;
+        memset(&hr, 0, sizeof hr);
+        r = cbd_engine_bind_harmonic(eng, &cage, mesh.verts, mesh.nverts, &ho, &w, &hr, &err);
+        if (r == CB_OK)
+            report = harmonic_report_json(&hr);
+    } else if (method == CB_METHOD_IMVC) {
+        cb_imvc_options io;
+        cb_imvc_report ir;
+        imvc_options(params, &io);
+        io.progress = on_progress;
+        io.progress_user = sl;
+        memset(&ir, 0, sizeof ir);
+        r = cbd_engine_bind_imvc(eng, &cage, mesh.verts, mesh.nverts, prec, &io, &w, &ir, &err);
+        if (r == CB_OK)
+            report = imvc_report_json(&ir);
+    } else {
+        r = cbd_engine_bind(eng, &cage, mesh.verts, mesh.nverts, method, prec, tol_rel,
+                            on_progress, sl, &w, &err);
+    }
     snprintf(row.device, sizeof row.device, "%s", cbd_engine_last_device(eng));
     if (r == CB_ERR_CANCELED) {
         pthread_mutex_lock(&jobs->mu);
@@ -257,7 +361,11 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
         goto cleanup;
     }
     if (r != CB_OK) {
-        set_error(&row, r == CB_ERR_NOMEM ? 507 : 500, "bind-failed", &err, "binding");
+        /* Inputs the method refuses (a harmonic grid too coarse for the
+         * cage, over its memory limit) are the client's to change. */
+        int status = r == CB_ERR_NOMEM ? 507
+                   : r == CB_ERR_INVALID || r == CB_ERR_LIMIT || r == CB_ERR_CAGE ? 422 : 500;
+        set_error(&row, status, "bind-failed", &err, "binding");
         goto failed;
     }
 
@@ -295,6 +403,10 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
                      "psi", (json_int_t)b.npsi, "weights_blob", b.weights,
                      "weights", "stored_dtype", "f64", "href", "", "bytes", (json_int_t)size,
                      "quality", qobj ? qobj : json_null(), "created", created, "job", row.id);
+    if (meta && report) {
+        json_object_set_new(meta, "report", report);
+        report = NULL;
+    }
     if (meta) {
         char href[160];
         snprintf(href, sizeof href, "/v1/bindings/%s/weights", b.id);
@@ -326,6 +438,7 @@ cleanup:
     if (jobs->on_done && strcmp(row.state, "queued") != 0)
         jobs->on_done(jobs->on_done_user, row.state, cbd_mono() - t0);
     json_decref(meta);
+    json_decref(report);
     json_decref(params);
     free(qjson);
     cb_weights_free(&w);

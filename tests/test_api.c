@@ -449,7 +449,7 @@ static void a_malformed_mesh_is_422_naming_the_line(void **state)
 /* Downloads weights and returns the raw body. */
 static resp get_weights(const char *binding, const char *query, const char *h1)
 {
-    char path[256];
+    char path[512];
     snprintf(path, sizeof path, "/v1/bindings/%s/weights%s", binding, query);
     return http("GET", path, NULL, 0, h1, NULL);
 }
@@ -689,6 +689,327 @@ static void deform_round_trips_reproduce_rest_and_translation(void **state)
         json_decref(o);
         resp_free(&r);
     }
+}
+
+/* Posts a binding body and returns the response JSON (status in *status). */
+static json_t *post_binding_json(const char *method, const char *params, long *status, char loc[256])
+{
+    char body[768];
+    snprintf(body, sizeof body, "{\"mesh\":\"%s\",\"cage\":\"%s\",\"method\":\"%s\",\"params\":%s}",
+             g_mesh, g_cage, method, params);
+    resp r = http("POST", "/v1/bindings", body, strlen(body), "Content-Type: application/json", NULL);
+    *status = r.status;
+    if (loc && !header(&r, "Location", loc, 256))
+        loc[0] = 0;
+    json_t *o = body_json(&r);
+    resp_free(&r);
+    return o;
+}
+
+/* Binds g_mesh to g_cage with method/params, waits, checks the weights'
+ * rows sum to one, returns the binding's metadata and its weights. */
+static json_t *bind_affine(const char *method, const char *params, double **wout, size_t *cols)
+{
+    char job[64];
+    assert_int_equal(post_binding(g_mesh, g_cage, method, "fp64", params, job, NULL), 202);
+    json_t *j = wait_job(job, 60);
+    assert_non_null(j);
+    if (strcmp(jstr(j, "state"), "succeeded"))
+        fprintf(stderr, "job: %s\n", json_dumps(j, 0));
+    assert_string_equal(jstr(j, "state"), "succeeded");
+    char path[200];
+    snprintf(path, sizeof path, "/v1/bindings/%s", jstr(j, "binding"));
+    json_decref(j);
+    resp rb = http("GET", path, NULL, 0, NULL, NULL);
+    assert_int_equal(rb.status, 200);
+    json_t *b = body_json(&rb);
+    resp_free(&rb);
+    assert_string_equal(jstr(b, "method"), method);
+    size_t N = g_mesh_mesh.nverts, C = g_cage_mesh.nverts;
+    assert_int_equal(json_integer_value(json_object_get(b, "points")), N);
+    assert_int_equal(json_integer_value(json_object_get(b, "columns")), C);
+    resp r = get_weights(jstr(b, "id"), "", NULL);
+    assert_int_equal(r.status, 200);
+    char shape[64];
+    snprintf(shape, sizeof shape, "(%zu, %zu)", N, C);
+    size_t off = npy_check(r.body, r.len, "<f8", shape);
+    double *w = malloc(N * C * sizeof *w);
+    memcpy(w, r.body + off, N * C * sizeof *w);
+    resp_free(&r);
+    for (size_t i = 0; i < N; i++) {
+        double sum = 0;
+        for (size_t c = 0; c < C; c++)
+            sum += w[i * C + c];
+        assert_true(fabs(sum - 1) < 1e-9);
+    }
+    *wout = w;
+    *cols = C;
+    return b;
+}
+
+static void delete_path(const char *what, const char *id)
+{
+    char path[200];
+    snprintf(path, sizeof path, "/v1/%s/%s", what, id);
+    resp r = http("DELETE", path, NULL, 0, NULL, NULL);
+    assert_int_equal(r.status, 204);
+    resp_free(&r);
+}
+
+static void harmonic_and_imvc_bindings_are_partitions_of_unity_with_reports(void **state)
+{
+    (void)state;
+    size_t N = g_mesh_mesh.nverts, C;
+    double *w;
+    /* Harmonic at a coarse grid: rows sum to one, the report is stored, and
+     * the stored params hold every default. */
+    json_t *b = bind_affine("harmonic", "{\"resolution\":16,\"tolerance\":1e-5}", &w, &C);
+    json_t *rep = json_object_get(b, "report");
+    assert_true(json_is_object(rep));
+    assert_true(json_integer_value(json_array_get(json_object_get(rep, "grid"), 0)) >= 16);
+    assert_true(json_integer_value(json_object_get(rep, "cells_interior")) > 0);
+    assert_true(json_integer_value(json_object_get(rep, "iterations")) > 0);
+    assert_true(json_real_value(json_object_get(rep, "residual")) <= 1e-5);
+    json_t *pa = json_object_get(b, "params");
+    assert_int_equal(json_integer_value(json_object_get(pa, "resolution")), 16);
+    assert_string_equal(jstr(pa, "solver"), "multigrid");
+    assert_string_equal(jstr(pa, "boundary"), "hat");
+    assert_string_equal(jstr(pa, "correction"), "none");
+    /* The hat boundary keeps harmonic weights in [0, 1] (maximum principle). */
+    for (size_t i = 0; i < N * C; i++)
+        assert_true(w[i] >= -1e-12 && w[i] <= 1 + 1e-12);
+    free(w);
+    delete_path("bindings", jstr(b, "id"));
+    json_decref(b);
+
+    /* IMVC with the exact correction reproduces the points themselves. */
+    b = bind_affine("imvc", "{}", &w, &C);
+    rep = json_object_get(b, "report");
+    assert_true(json_is_object(rep));
+    assert_true(json_real_value(json_object_get(rep, "err_after_max")) < 1e-9);
+    assert_string_equal(jstr(json_object_get(b, "params"), "distance"), "edges");
+    for (size_t i = 0; i < N; i++)
+        for (int k = 0; k < 3; k++) {
+            double p = 0;
+            for (size_t c = 0; c < C; c++)
+                p += w[i * C + c] * g_cage_mesh.verts[3 * c + k];
+            assert_true(fabs(p - g_mesh_mesh.verts[3 * i + k]) < 1e-9);
+        }
+    free(w);
+    /* {} and the explicit defaults are the same binding. */
+    long st;
+    char loc[256], want[160];
+    json_decref(post_binding_json("imvc", "{\"correction\":\"exact\",\"distance\":\"edges\"}", &st, loc));
+    assert_int_equal(st, 303);
+    snprintf(want, sizeof want, "/v1/bindings/%s", jstr(b, "id"));
+    assert_string_equal(loc, want);
+    delete_path("bindings", jstr(b, "id"));
+    json_decref(b);
+}
+
+static void harmonic_defaults_and_explicit_defaults_are_one_binding(void **state)
+{
+    (void)state;
+    long st1, st2;
+    json_t *a = post_binding_json("harmonic", "{}", &st1, NULL);
+    json_t *b = post_binding_json("harmonic", "{\"solver\":\"multigrid\",\"tolerance\":1e-6,"
+                                  "\"resolution\":64,\"correction\":\"none\",\"boundary\":\"hat\"}",
+                                  &st2, NULL);
+    assert_int_equal(st1, 202);
+    assert_true(st2 == 202 || st2 == 303);
+    const char *ba = jstr(a, "binding");
+    const char *bb = jstr(b, "binding"); /* 202 job and 303 body both carry it */
+    assert_non_null(ba);
+    assert_non_null(bb);
+    assert_string_equal(ba, bb);
+    /* A different value is a different binding. */
+    long st3;
+    json_t *c = post_binding_json("harmonic", "{\"resolution\":17}", &st3, NULL);
+    assert_int_equal(st3, 202);
+    assert_string_not_equal(jstr(c, "binding"), ba);
+    const char *jobs[2] = {jstr(a, "id"), jstr(c, "id")};
+    for (int i = 0; i < 2; i++) {
+        char path[128];
+        snprintf(path, sizeof path, "/v1/jobs/%s", jobs[i]);
+        resp r = http("DELETE", path, NULL, 0, NULL, NULL);
+        resp_free(&r);
+        json_t *j = wait_job(jobs[i], 60);
+        assert_non_null(j);
+        if (strcmp(jstr(j, "state"), "succeeded") == 0)
+            delete_path("bindings", jstr(j, "binding"));
+        json_decref(j);
+    }
+    json_decref(a);
+    json_decref(b);
+    json_decref(c);
+}
+
+static void a_solver_without_a_device_version_runs_on_the_cpu_and_says_so(void **state)
+{
+    (void)state;
+    char job[64];
+    assert_int_equal(post_binding(g_mesh, g_cage, "harmonic", "fp64",
+                                  "{\"resolution\":16,\"solver\":\"cg\",\"tolerance\":1e-4}", job, NULL), 202);
+    json_t *j = wait_job(job, 60);
+    assert_non_null(j);
+    assert_string_equal(jstr(j, "state"), "succeeded");
+    assert_true(strncmp(jstr(j, "device"), "cpu", 3) == 0);
+    char path[200];
+    snprintf(path, sizeof path, "/v1/bindings/%s", jstr(j, "binding"));
+    resp r = http("GET", path, NULL, 0, NULL, NULL);
+    json_t *b = body_json(&r);
+    assert_false(json_is_true(json_object_get(json_object_get(b, "report"), "on_device")));
+    assert_int_equal(json_integer_value(json_object_get(json_object_get(b, "report"), "levels")), 1);
+    json_decref(b);
+    resp_free(&r);
+    delete_path("bindings", jstr(j, "binding"));
+    json_decref(j);
+}
+
+static void bad_method_params_are_422_naming_the_field(void **state)
+{
+    (void)state;
+    static const struct { const char *method, *params, *slug, *detail; } cases[] = {
+        {"harmonic", "{\"resolution\":8}", "bad-parameter", "params.resolution must be an integer in 16..256"},
+        {"harmonic", "{\"resolution\":257}", "bad-parameter", "params.resolution must be an integer in 16..256"},
+        {"harmonic", "{\"resolution\":32.5}", "bad-parameter", "params.resolution must be an integer in 16..256"},
+        {"harmonic", "{\"resolution\":\"64\"}", "bad-parameter", "params.resolution must be an integer in 16..256"},
+        {"harmonic", "{\"tolerance\":0.5}", "bad-parameter", "params.tolerance must be a number in [1e-12, 0.1]"},
+        {"harmonic", "{\"tolerance\":0}", "bad-parameter", "params.tolerance must be a number in [1e-12, 0.1]"},
+        {"harmonic", "{\"solver\":\"sor\"}", "bad-parameter", "params.solver must be one of multigrid, cg, jacobi"},
+        {"harmonic", "{\"boundary\":1}", "bad-parameter", "params.boundary must be one of hat, linear"},
+        {"harmonic", "{\"correction\":\"thesis\"}", "bad-parameter", "params.correction must be one of none, exact"},
+        {"harmonic", "{\"distance\":\"edges\"}", "unknown-parameter", "params.distance"},
+        {"imvc", "{\"distance\":\"geodesic\"}", "bad-parameter", "params.distance must be one of edges, surface"},
+        {"imvc", "{\"correction\":\"none \"}", "bad-parameter", "params.correction must be one of exact, thesis, none"},
+        {"imvc", "{\"resolution\":64}", "unknown-parameter", "params.resolution"},
+        {"mvc", "{\"tol_rel\":2}", "bad-parameter", "params.tol_rel must be a number in (0, 1)"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        char body[512];
+        snprintf(body, sizeof body, "{\"mesh\":\"%s\",\"cage\":\"%s\",\"method\":\"%s\",\"params\":%s}",
+                 g_mesh, g_cage, cases[i].method, cases[i].params);
+        resp r = http("POST", "/v1/bindings", body, strlen(body), NULL, NULL);
+        json_t *o = assert_problem(&r, 422, cases[i].slug);
+        if (!strstr(detail_of(o), cases[i].detail))
+            fprintf(stderr, "case %zu: %s\n", i, detail_of(o));
+        assert_non_null(strstr(detail_of(o), cases[i].detail));
+        json_decref(o);
+        resp_free(&r);
+    }
+}
+
+static void deform_reuses_cached_weights_and_head_describes_the_download(void **state)
+{
+    (void)state;
+    char loc[256], path[300];
+    assert_int_equal(post_binding(g_mesh, g_cage, "mvc", "fp64", "{}", NULL, loc), 303);
+    const char *binding = loc + strlen("/v1/bindings/");
+    size_t clen;
+    char *ctext = obj_text(&g_cage_mesh, &clen);
+    snprintf(path, sizeof path, "%s/deform?format=npy", loc);
+    char hv[32];
+    for (int i = 0; i < 2; i++) {
+        resp r = http("POST", path, ctext, clen, "Content-Type: model/obj", NULL);
+        assert_int_equal(r.status, 200);
+        assert_non_null(header(&r, "X-Weights-Cache", hv, sizeof hv));
+        if (i == 1) /* the first request of this test may or may not load */
+            assert_string_equal(hv, "hit");
+        size_t N = g_mesh_mesh.nverts;
+        char sh[64];
+        snprintf(sh, sizeof sh, "(%zu, 3)", N);
+        size_t off = npy_check(r.body, r.len, "<f8", sh);
+        for (size_t k = 0; k < 3 * N; k++) {
+            double v;
+            memcpy(&v, r.body + off + 8 * k, 8);
+            assert_true(fabs(v - g_mesh_mesh.verts[k]) < 1e-9);
+        }
+        resp_free(&r);
+    }
+    free(ctext);
+    /* HEAD: the headers of the download, no body. */
+    resp g = get_weights(binding, "?dtype=f32", NULL);
+    char path2[300];
+    snprintf(path2, sizeof path2, "/v1/bindings/%s/weights?dtype=f32", binding);
+    resp h = http("HEAD", path2, NULL, 0, NULL, NULL);
+    assert_int_equal(h.status, 200);
+    assert_int_equal(h.len, 0);
+    char cl[32], e1[200], e2[200], ct[64];
+    assert_non_null(header(&h, "Content-Length", cl, sizeof cl));
+    assert_int_equal(strtoull(cl, NULL, 10), g.len);
+    assert_string_equal(header(&h, "ETag", e1, sizeof e1), header(&g, "ETag", e2, sizeof e2));
+    assert_string_equal(header(&h, "Content-Type", ct, sizeof ct), "application/x-npy");
+    resp_free(&h);
+    snprintf(path2, sizeof path2, "/v1/bindings/sha256:%064d/weights", 0);
+    h = http("HEAD", path2, NULL, 0, NULL, NULL);
+    assert_int_equal(h.status, 404);
+    resp_free(&h);
+    resp_free(&g);
+}
+
+/* The cache itself: bounded by bytes, LRU, and an evicted entry someone
+ * still holds stays valid until released (ASan would see a use after free). */
+typedef struct fake_load { size_t n; int calls; } fake_load;
+
+static int fake_loader(void *user, cb_weights *w, cb_mesh *cage)
+{
+    fake_load *f = user;
+    f->calls++;
+    if (cb_weights_alloc(w, CB_METHOD_MVC, f->n, 4, 0) != CB_OK || fx_tetra(cage) != CB_OK)
+        return -1;
+    for (size_t i = 0; i < 4 * f->n; i++)
+        w->w[i] = (double)i;
+    return 0;
+}
+
+static void the_weights_cache_evicts_by_bytes_but_never_frees_held_entries(void **state)
+{
+    (void)state;
+    fake_load f = {1000, 0}; /* 32 kB of weights per entry */
+    cbd_wcache *c = cbd_wcache_create(80000);
+    assert_non_null(c);
+    int hit;
+    cbd_wentry *a = cbd_wcache_acquire(c, "A", "blobA", fake_loader, &f, &hit);
+    assert_non_null(a);
+    assert_int_equal(hit, 0);
+    cbd_wentry *a2 = cbd_wcache_acquire(c, "A", "blobA", fake_loader, &f, &hit);
+    assert_ptr_equal(a, a2);
+    assert_int_equal(hit, 1);
+    assert_int_equal(f.calls, 1);
+    cbd_wcache_release(c, a2);
+    /* Same binding id, other blob (recomputed): a different entry. */
+    cbd_wentry *b = cbd_wcache_acquire(c, "B", "blobB", fake_loader, &f, &hit);
+    cbd_wentry *d = cbd_wcache_acquire(c, "D", "blobD", fake_loader, &f, &hit); /* evicts A */
+    cbd_wcache_info info;
+    cbd_wcache_stats(c, &info);
+    assert_int_equal(info.entries, 2);
+    assert_true(info.bytes <= 80000);
+    assert_int_equal(info.evictions, 1);
+    /* A is out of the cache but still held: its weights are intact. */
+    const cb_weights *wa = cbd_wentry_weights(a);
+    assert_int_equal(wa->npoints, 1000);
+    assert_true(wa->w[3999] == 3999.0);
+    assert_int_equal(cbd_wentry_cage(a)->nverts, 4);
+    cbd_wcache_release(c, a);
+    a = cbd_wcache_acquire(c, "A", "blobA", fake_loader, &f, &hit); /* loads again */
+    assert_int_equal(hit, 0);
+    assert_int_equal(f.calls, 4);
+    cbd_wcache_release(c, a);
+    /* Dropping a binding while held; an entry over the capacity is not kept. */
+    cbd_wcache_drop(c, "B");
+    assert_true(cbd_wentry_weights(b)->w[1] == 1.0);
+    cbd_wcache_release(c, b);
+    cbd_wcache_release(c, d);
+    fake_load big = {20000, 0};
+    cbd_wentry *e = cbd_wcache_acquire(c, "E", "blobE", fake_loader, &big, &hit);
+    assert_non_null(e);
+    cbd_wcache_stats(c, &info);
+    assert_true(info.bytes <= 80000);
+    cbd_wcache_release(c, e);
+    e = cbd_wcache_acquire(c, "E", "blobE", fake_loader, &big, &hit);
+    assert_int_equal(hit, 0);
+    cbd_wcache_release(c, e);
+    cbd_wcache_free(c);
 }
 
 static void errors_are_problem_json_with_precise_details(void **state)
@@ -1347,6 +1668,11 @@ int main(void)
         cmocka_unit_test(bind_job_weights_match_the_cpu_reference),
         cmocka_unit_test(an_fp32_binding_is_close_to_the_fp64_reference),
         cmocka_unit_test(deform_round_trips_reproduce_rest_and_translation),
+        cmocka_unit_test(harmonic_and_imvc_bindings_are_partitions_of_unity_with_reports),
+        cmocka_unit_test(harmonic_defaults_and_explicit_defaults_are_one_binding),
+        cmocka_unit_test(a_solver_without_a_device_version_runs_on_the_cpu_and_says_so),
+        cmocka_unit_test(bad_method_params_are_422_naming_the_field),
+        cmocka_unit_test(deform_reuses_cached_weights_and_head_describes_the_download),
         cmocka_unit_test(errors_are_problem_json_with_precise_details),
         cmocka_unit_test(sixteen_concurrent_clients_upload_bind_and_deform),
         cmocka_unit_test(metrics_count_requests_and_expose_gauges),
@@ -1355,6 +1681,7 @@ int main(void)
     };
     const struct CMUnitTest own[] = {
         cmocka_unit_test(config_flags_and_files_set_every_limit),
+        cmocka_unit_test(the_weights_cache_evicts_by_bytes_but_never_frees_held_entries),
         cmocka_unit_test(limits_queue_full_and_cancel),
         cmocka_unit_test(deform_over_the_limit_is_413),
         cmocka_unit_test(a_job_that_cannot_read_its_mesh_fails_with_a_problem),
