@@ -1222,38 +1222,47 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
         goto cleanup;
     }
     cbd_reply_header(rp, "X-Weights-Cache", "%s", hit ? "hit" : "miss");
-    out = malloc(nframes * N * 3 * sizeof(double));
-    if (!out) {
+    /* An f64 .npy answer is the header followed by the deformed points
+     * themselves: deform straight into the reply buffer (the npy header
+     * length is a multiple of 64, so the doubles stay aligned). */
+    const char *dq = cbd_query(rq, "dtype");
+    cb_dtype dt = dq && strcmp(dq, "f32") == 0 ? CB_DTYPE_F32 : CB_DTYPE_F64;
+    size_t shape[3] = {nframes, N, 3}, count = nframes * N * 3, hlen = 0;
+    char hdr[256], *npybuf = NULL;
+    double *dst;
+    if (out_npy && cb_npy_header(dt, ndim_in == 3 ? shape : shape + 1, ndim_in == 3 ? 3 : 2, hdr,
+                                 sizeof hdr, &hlen) != CB_OK)
+        goto oom;
+    if (out_npy && dt == CB_DTYPE_F64) {
+        npybuf = malloc(hlen + count * sizeof(double));
+        dst = npybuf ? (double *)(void *)(npybuf + hlen) : NULL;
+    } else {
+        out = malloc(count * sizeof(double));
+        dst = out;
+    }
+    if (!dst) {
         cbd_reply_problem(rp, rq, 507, "no-memory", "cannot allocate %zu x %zu x 3 doubles", nframes, N);
         goto cleanup;
     }
     if (cbd_engine_deform(eng, cbd_wentry_weights(went), cbd_wentry_cage(went), frames, nframes,
-                          out, &err) != CB_OK) {
+                          dst, &err) != CB_OK) {
+        free(npybuf);
         cbd_reply_problem(rp, rq, 500, "deform-failed", "%s", err.message);
         goto cleanup;
     }
     if (out_npy) {
-        const char *dq = cbd_query(rq, "dtype");
-        cb_dtype dt = dq && strcmp(dq, "f32") == 0 ? CB_DTYPE_F32 : CB_DTYPE_F64;
-        size_t shape[3] = {nframes, N, 3};
-        int nd = ndim_in == 3 ? 3 : 2;
-        char hdr[256];
-        size_t hlen;
-        if (cb_npy_header(dt, nd == 3 ? shape : shape + 1, nd, hdr, sizeof hdr, &hlen) != CB_OK)
-            goto oom;
-        size_t count = nframes * N * 3, es = dt == CB_DTYPE_F32 ? 4 : 8;
-        char *buf = malloc(hlen + count * es);
-        if (!buf)
-            goto oom;
-        memcpy(buf, hdr, hlen);
-        if (dt == CB_DTYPE_F32)
+        if (!npybuf) { /* f32: converted */
+            npybuf = malloc(hlen + count * 4);
+            if (!npybuf)
+                goto oom;
             for (size_t i = 0; i < count; i++) {
                 float f = (float)out[i];
-                memcpy(buf + hlen + 4 * i, &f, 4);
+                memcpy(npybuf + hlen + 4 * i, &f, 4);
             }
-        else
-            memcpy(buf + hlen, out, count * 8);
-        cbd_reply_body(rp, 200, "application/x-npy", buf, hlen + count * es);
+        }
+        memcpy(npybuf, hdr, hlen);
+        cbd_reply_body(rp, 200, "application/x-npy", npybuf,
+                       hlen + count * (dt == CB_DTYPE_F32 ? 4 : 8));
     } else {
         if (cbd_load_mesh(store, b.mesh, 0, 0, &mesh, &err) != CB_OK || mesh.nverts != N) {
             cbd_reply_problem(rp, rq, 500, "store-failed", "cannot load the binding's mesh");

@@ -64,15 +64,29 @@ int cbd_config_set(cbd_config *c, const char *key, const char *value,
 {
     size_t sz;
     if (strcmp(key, "listen") == 0) {
-        const char *colon = strrchr(value, ':');
+        /* HOST:PORT, or [V6ADDR]:PORT (the brackets keep the address's own
+         * colons apart from the port's); the address is checked at start. */
+        const char *host = value, *colon;
+        size_t hl;
         int port;
-        if (!colon || colon == value || (size_t)(colon - value) >= sizeof c->listen_host ||
-            parse_int(colon + 1, 0, 65535, &port)) {
-            snprintf(msg, cap, "--listen: expected HOST:PORT (IPv4), got '%s'", value);
+        if (value[0] == '[') {
+            const char *close = strchr(value, ']');
+            host = value + 1;
+            colon = close && close[1] == ':' ? close + 1 : NULL;
+            hl = close ? (size_t)(close - host) : 0;
+        } else {
+            colon = strrchr(value, ':');
+            hl = colon ? (size_t)(colon - value) : 0;
+            if (colon && memchr(value, ':', hl))
+                colon = NULL; /* a bare v6 address needs brackets */
+        }
+        if (!colon || hl == 0 || hl >= sizeof c->listen_host || parse_int(colon + 1, 0, 65535, &port)) {
+            snprintf(msg, cap, "--listen: expected HOST:PORT (IPv4) or [ADDR]:PORT (IPv6), got '%s'",
+                     value);
             return -1;
         }
-        memcpy(c->listen_host, value, (size_t)(colon - value));
-        c->listen_host[colon - value] = 0;
+        memcpy(c->listen_host, host, hl);
+        c->listen_host[hl] = 0;
         c->port = port;
         return 0;
     }
@@ -200,7 +214,8 @@ void cbd_config_usage(FILE *f)
 "\n"
 "cagebind precompute daemon: REST API v1 for cage-based deformation weights.\n"
 "\n"
-"  --listen HOST:PORT        address to listen on (IPv4; default 127.0.0.1:8080;\n"
+"  --listen HOST:PORT        address to listen on (IPv4, or [ADDR]:PORT for IPv6 such\n"
+"                            as [::1]:8080; default 127.0.0.1:8080;\n"
 "                            port 0 picks a free port and prints\n"
 "                            \"listening on http://HOST:PORT\" to stdout)\n"
 "  --data-dir DIR            blobs and SQLite database (default ./cagebind-data)\n"

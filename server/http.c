@@ -701,33 +701,44 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     s->openapi = load_openapi(cfg);
 
     struct sockaddr_in sa;
+    struct sockaddr_in6 sa6;
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_ALLOW_SUSPEND_RESUME;
+    int v6 = strchr(cfg->listen_host, ':') != NULL;
     memset(&sa, 0, sizeof sa);
+    memset(&sa6, 0, sizeof sa6);
     sa.sin_family = AF_INET;
     sa.sin_port = htons((uint16_t)cfg->port);
-    if (inet_pton(AF_INET, cfg->listen_host, &sa.sin_addr) != 1) {
-        snprintf(msg, cap, "--listen: '%s' is not an IPv4 address", cfg->listen_host);
+    sa6.sin6_family = AF_INET6;
+    sa6.sin6_port = htons((uint16_t)cfg->port);
+    if (v6 ? inet_pton(AF_INET6, cfg->listen_host, &sa6.sin6_addr) != 1
+           : inet_pton(AF_INET, cfg->listen_host, &sa.sin_addr) != 1) {
+        snprintf(msg, cap, "--listen: '%s' is not an %s address", cfg->listen_host,
+                 v6 ? "IPv6" : "IPv4");
         goto fail;
     }
-    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_ALLOW_SUSPEND_RESUME;
+    if (v6)
+        flags |= MHD_USE_IPv6;
     if (MHD_is_feature_supported(MHD_FEATURE_EPOLL) == MHD_YES)
         flags |= MHD_USE_EPOLL;
     if (cbd_log_enabled(CBD_LOG_DEBUG))
         flags |= MHD_USE_ERROR_LOG;
     s->mhd = MHD_start_daemon(flags, 0, NULL, NULL, on_request, s,
                               MHD_OPTION_THREAD_POOL_SIZE, (unsigned)cfg->http_threads,
-                              MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
+                              MHD_OPTION_SOCK_ADDR,
+                              v6 ? (struct sockaddr *)&sa6 : (struct sockaddr *)&sa,
                               MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
                               MHD_OPTION_CONNECTION_TIMEOUT, 300u,
                               MHD_OPTION_END);
     if (!s->mhd) {
-        snprintf(msg, cap, "cannot listen on %s:%d: %s", cfg->listen_host, cfg->port,
-                 strerror(errno));
+        snprintf(msg, cap, "cannot listen on %s%s%s:%d: %s", v6 ? "[" : "", cfg->listen_host,
+                 v6 ? "]" : "", cfg->port, strerror(errno));
         goto fail;
     }
     const union MHD_DaemonInfo *info = MHD_get_daemon_info(s->mhd, MHD_DAEMON_INFO_BIND_PORT);
     s->port = info && info->port ? info->port : cfg->port;
-    cbd_log(CBD_LOG_INFO, "msg=\"listening\" addr=%s:%d data_dir=%s workers=%d engine=%s",
-            cfg->listen_host, s->port, cfg->data_dir, cfg->workers, cfg->engine);
+    cbd_log(CBD_LOG_INFO, "msg=\"listening\" addr=%s%s%s:%d data_dir=%s workers=%d engine=%s",
+            v6 ? "[" : "", cfg->listen_host, v6 ? "]" : "", s->port, cfg->data_dir, cfg->workers,
+            cfg->engine);
     *out = s;
     return 0;
 fail:

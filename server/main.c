@@ -41,7 +41,9 @@ int main(int argc, char **argv)
         return 1;
     }
     if (!cfg.quiet) {
-        printf("listening on http://%s:%d\n", cfg.listen_host, cbd_server_port(srv));
+        int v6 = strchr(cfg.listen_host, ':') != NULL;
+        printf("listening on http://%s%s%s:%d\n", v6 ? "[" : "", cfg.listen_host, v6 ? "]" : "",
+               cbd_server_port(srv));
         fflush(stdout);
     }
     int sig = 0;

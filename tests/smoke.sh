@@ -105,10 +105,36 @@ check "weights download answers 200" [ "$code" = 200 ]
 check "weights are a .npy of 6 x 8 float32" sh -c "head -c 128 '$tmp/body' | grep -aq \"'descr': '<f4'.*'shape': (6, 8)\""
 check "weights have Content-Length 128 + 6*8*4" grep -qi '^content-length: 320' "$tmp/headers"
 
+code=$(curl -s -o /dev/null -D "$tmp/headers" -w '%{http_code}' -I "$URL/v1/bindings/$binding/weights?dtype=f32")
+check "HEAD on the weights answers 200 with the same Content-Length" \
+    sh -c "[ $code = 200 ] && grep -qi '^content-length: 320' '$tmp/headers'"
+
 req POST "/v1/bindings/$binding/deform?format=obj" --data-binary @"$tmp/cage.obj" -H 'Content-Type: model/obj'
 check "deform answers 200" [ "$code" = 200 ]
 check "the deformed mesh has the mesh's 6 vertices and 8 faces" \
     sh -c "[ \$(grep -c '^v ' '$tmp/body') = 6 ] && [ \$(grep -c '^f ' '$tmp/body') = 8 ]"
+
+req POST /v1/bindings -H 'Content-Type: application/json' \
+    -d "{\"mesh\":\"$mesh\",\"cage\":\"$cage\",\"method\":\"harmonic\",\"params\":{\"resolution\":8}}"
+check "a harmonic resolution out of range is a 422 naming params.resolution" \
+    sh -c "[ $code = 422 ] && grep -q 'params.resolution must be an integer in 16..256' '$tmp/body'"
+req POST /v1/bindings -H 'Content-Type: application/json' \
+    -d "{\"mesh\":\"$mesh\",\"cage\":\"$cage\",\"method\":\"imvc\",\"params\":{}}"
+state=""
+if [ "$code" = 202 ]; then
+    job=$(field id "$tmp/body")
+    for _ in $(seq 1 600); do
+        req GET "/v1/jobs/$job"
+        state=$(field state "$tmp/body")
+        case "$state" in queued|running) sleep 0.1 ;; *) break ;; esac
+    done
+elif [ "$code" = 303 ]; then
+    state=succeeded
+fi
+check "an imvc binding succeeds" [ "$state" = succeeded ]
+req POST /v1/bindings -H 'Content-Type: application/json' \
+    -d "{\"mesh\":\"$mesh\",\"cage\":\"$cage\",\"method\":\"imvc\",\"params\":{\"distance\":\"edges\",\"correction\":\"exact\"}}"
+check "imvc with the explicit defaults is the same binding (303)" [ "$code" = 303 ]
 
 req GET /v1/nothing
 check "an unknown route is a 404 problem" sh -c "[ $code = 404 ] && grep -qi '^content-type: application/problem+json' '$tmp/headers'"

@@ -13,6 +13,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
@@ -1643,6 +1645,16 @@ static void config_flags_and_files_set_every_limit(void **state)
     assert_int_equal(c.port, 0);
     assert_int_equal(c.max_queue, 5);
     assert_int_equal(c.max_cage_vertices, 77);
+    assert_int_equal(c.weights_cache, (size_t)1 << 30); /* default 1G */
+    char *wc[] = {"cagebindd", "--weights-cache", "64M", NULL};
+    assert_int_equal(cbd_config_parse_args(&c, 3, wc, msg, sizeof msg), 0);
+    assert_int_equal(c.weights_cache, (size_t)64 << 20);
+    char *wc0[] = {"cagebindd", "--weights-cache=0", NULL};
+    assert_int_equal(cbd_config_parse_args(&c, 2, wc0, msg, sizeof msg), 0);
+    assert_int_equal(c.weights_cache, 0);
+    char *wcbad[] = {"cagebindd", "--weights-cache", "-1", NULL};
+    assert_int_equal(cbd_config_parse_args(&c, 3, wcbad, msg, sizeof msg), -1);
+    assert_non_null(strstr(msg, "--weights-cache"));
     /* Errors name the file and line, or the flag. */
     FILE *f = fopen(path, "w");
     fputs("workers = 2\nmax-body = lots\n", f);
@@ -1656,6 +1668,56 @@ static void config_flags_and_files_set_every_limit(void **state)
     assert_int_equal(cbd_config_parse_args(&c, 3, unknown, msg, sizeof msg), -1);
     assert_non_null(strstr(msg, "frobnicate"));
     unlink(path);
+}
+
+/* 1 when this host can bind the IPv6 loopback (containers may lack it). */
+static int have_ipv6_loopback(void)
+{
+    int fd = socket(AF_INET6, SOCK_STREAM, 0);
+    struct sockaddr_in6 sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sin6_family = AF_INET6;
+    sa.sin6_addr = in6addr_loopback;
+    int ok = fd >= 0 && bind(fd, (struct sockaddr *)&sa, sizeof sa) == 0;
+    if (fd >= 0)
+        close(fd);
+    return ok;
+}
+
+static void the_daemon_listens_on_an_ipv6_address_in_brackets(void **state)
+{
+    (void)state;
+    cbd_config c;
+    char msg[512];
+    cbd_config_defaults(&c);
+    char *argv[] = {"cagebindd", "--listen", "[::1]:0", NULL};
+    assert_int_equal(cbd_config_parse_args(&c, 3, argv, msg, sizeof msg), 0);
+    assert_string_equal(c.listen_host, "::1");
+    assert_int_equal(c.port, 0);
+    char *bare[] = {"cagebindd", "--listen", "::1:80", NULL};
+    assert_int_equal(cbd_config_parse_args(&c, 3, bare, msg, sizeof msg), -1);
+    assert_non_null(strstr(msg, "[ADDR]:PORT"));
+    char *nobr[] = {"cagebindd", "--listen", "[::1]80", NULL};
+    assert_int_equal(cbd_config_parse_args(&c, 3, nobr, msg, sizeof msg), -1);
+    if (!have_ipv6_loopback()) {
+        fprintf(stderr, "no IPv6 loopback here: not starting a v6 server\n");
+        return;
+    }
+    server_ctx s;
+    server_init(&s, "cpu", 1);
+    snprintf(s.cfg.listen_host, sizeof s.cfg.listen_host, "::1");
+    assert_int_equal(cbd_server_start(&s.cfg, &s.srv, msg, sizeof msg), 0);
+    snprintf(g_base, sizeof g_base, "http://[::1]:%d", cbd_server_port(s.srv));
+    resp r = http("GET", "/livez", NULL, 0, NULL, NULL);
+    assert_int_equal(r.status, 200);
+    resp_free(&r);
+    server_down(&s, 1);
+    /* An address that is neither family is refused at start. */
+    server_init(&s, "cpu", 1);
+    snprintf(s.cfg.listen_host, sizeof s.cfg.listen_host, "::zz");
+    assert_int_equal(cbd_server_start(&s.cfg, &s.srv, msg, sizeof msg), -1);
+    assert_non_null(strstr(msg, "not an IPv6 address"));
+    rm_rf(s.dir);
 }
 
 int main(void)
@@ -1682,6 +1744,7 @@ int main(void)
     const struct CMUnitTest own[] = {
         cmocka_unit_test(config_flags_and_files_set_every_limit),
         cmocka_unit_test(the_weights_cache_evicts_by_bytes_but_never_frees_held_entries),
+        cmocka_unit_test(the_daemon_listens_on_an_ipv6_address_in_brackets),
         cmocka_unit_test(limits_queue_full_and_cancel),
         cmocka_unit_test(deform_over_the_limit_is_413),
         cmocka_unit_test(a_job_that_cannot_read_its_mesh_fails_with_a_problem),
