@@ -12,109 +12,16 @@
 #include "coords_internal.h"
 #include "fixtures.h"
 
-enum { NFIX = 5 };
-static const char *const fix_names[NFIX] = {"tetra", "cube", "lshape", "ushape", "star"};
+enum { NFIX = FX_NFIX };
+#define fix_names fx_fixture_names
 
-static void load_fixture(int i, cb_mesh *m)
-{
-    cb_result r = CB_ERR_INTERNAL;
-    switch (i) {
-    case 0: r = fx_tetra(m); break;
-    case 1: r = fx_cube(m, -1.0, 1.0); break;
-    case 2: r = fx_lshape(m); break;
-    case 3: r = fx_ushape(m); break;
-    case 4: r = fx_star_cage(m, 1, 7); break;
-    }
-    assert_int_equal(r, CB_OK);
-}
+static void load_fixture(int i, cb_mesh *m) { assert_int_equal(fx_fixture(i, m), CB_OK); }
+#define unit_normal fx_unit_normal
 
-static void unit_normal(const cb_mesh *m, size_t t, double n[3])
-{
-    const double *a = m->verts + 3 * (size_t)m->tris[3 * t], *b = m->verts + 3 * (size_t)m->tris[3 * t + 1],
-                 *c = m->verts + 3 * (size_t)m->tris[3 * t + 2];
-    double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-    n[0] = u[1] * v[2] - u[2] * v[1];
-    n[1] = u[2] * v[0] - u[0] * v[2];
-    n[2] = u[0] * v[1] - u[1] * v[0];
-    double l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    for (int k = 0; k < 3; k++) n[k] /= l;
-}
-
-/* The acceptance point set of a cage: random points inside (margin 1e-3),
- * random points in a box twice the cage's size (inside and outside), points
- * 1e-6 * diag off every face (both sides), edge and vertex, and points
- * exactly on every vertex, on every edge and on every face. */
 static double *acceptance_points(const cb_mesh *m, size_t *count, unsigned long long seed)
 {
-    double lo[3], hi[3], blo[3], bhi[3];
-    cb_mesh_bbox(m, lo, hi);
-    for (int k = 0; k < 3; k++) {
-        double ext = hi[k] - lo[k];
-        blo[k] = lo[k] - 0.5 * ext, bhi[k] = hi[k] + 0.5 * ext;
-    }
-    double diag = cb_mesh_diagonal(m), off = 1e-6 * diag;
-    size_t nin = 60, nbox = 60, nt = m->ntris;
-    size_t cap = nin + nbox + nt * (2 * 3 + 3 * 2 + 3 + 3 + 1) + 2 * m->nverts;
-    double *p = malloc(3 * cap * sizeof *p);
+    double *p = fx_acceptance_points(m, count, seed);
     assert_non_null(p);
-    fx_inside_args ia = {m, 1e-3 * diag};
-    double *in = fx_points_in_box(nin, lo, hi, fx_keep_inside, &ia, seed);
-    double *box = fx_points_in_box(nbox, blo, bhi, NULL, NULL, seed + 1);
-    assert_non_null(in);
-    assert_non_null(box);
-    memcpy(p, in, 3 * nin * sizeof *p);
-    memcpy(p + 3 * nin, box, 3 * nbox * sizeof *p);
-    free(in);
-    free(box);
-    size_t n = nin + nbox;
-    fx_rng g;
-    fx_rng_seed(&g, seed + 2);
-    for (size_t t = 0; t < nt; t++) {
-        const double *v[3];
-        for (int k = 0; k < 3; k++) v[k] = m->verts + 3 * (size_t)m->tris[3 * t + k];
-        double nrm[3];
-        unit_normal(m, t, nrm);
-        for (int s = 0; s < 3; s++) { /* face points: on, above, below */
-            double a = fx_uniform(&g), b = fx_uniform(&g);
-            if (a + b > 1) a = 1 - a, b = 1 - b;
-            double q[3];
-            for (int k = 0; k < 3; k++) q[k] = v[0][k] + a * (v[1][k] - v[0][k]) + b * (v[2][k] - v[0][k]);
-            for (int sign = -1; sign <= 1; sign++) {
-                for (int k = 0; k < 3; k++) p[3 * n + k] = q[k] + sign * off * nrm[k];
-                n++;
-            }
-        }
-        for (int e = 0; e < 3; e++) { /* edge points: on and 1e-6 off */
-            const double *a = v[e], *b = v[(e + 1) % 3];
-            double s = fx_uniform(&g), q[3], dir[3], l = 0;
-            for (int k = 0; k < 3; k++) {
-                q[k] = a[k] + s * (b[k] - a[k]);
-                dir[k] = fx_uniform(&g) - 0.5;
-                l += dir[k] * dir[k];
-            }
-            l = sqrt(l);
-            for (int k = 0; k < 3; k++) p[3 * n + k] = q[k];
-            n++;
-            for (int k = 0; k < 3; k++) p[3 * n + k] = q[k] + off * dir[k] / l;
-            n++;
-        }
-        for (int e = 0; e < 3; e++) { /* vertex neighbourhood */
-            double dir[3], l = 0;
-            for (int k = 0; k < 3; k++) dir[k] = fx_uniform(&g) - 0.5, l += dir[k] * dir[k];
-            l = sqrt(l);
-            for (int k = 0; k < 3; k++) p[3 * n + k] = v[e][k] + off * dir[k] / l;
-            n++;
-        }
-        /* the exact edge midpoint */
-        for (int k = 0; k < 3; k++) p[3 * n + k] = 0.5 * (v[0][k] + v[1][k]);
-        n++;
-    }
-    for (size_t i = 0; i < m->nverts; i++) {
-        memcpy(p + 3 * n, m->verts + 3 * i, 3 * sizeof *p);
-        n++;
-    }
-    assert_true(n <= cap);
-    *count = n;
     return p;
 }
 

@@ -11,21 +11,10 @@
 
 #include "fixtures.h"
 
-enum { NFIX = 5 };
-static const char *const fix_names[NFIX] = {"tetra", "cube", "lshape", "ushape", "star"};
+enum { NFIX = FX_NFIX };
+#define fix_names fx_fixture_names
 
-static void load_fixture(int i, cb_mesh *m)
-{
-    cb_result r = CB_ERR_INTERNAL;
-    switch (i) {
-    case 0: r = fx_tetra(m); break;
-    case 1: r = fx_cube(m, -1.0, 1.0); break;
-    case 2: r = fx_lshape(m); break;
-    case 3: r = fx_ushape(m); break;
-    case 4: r = fx_star_cage(m, 1, 7); break;
-    }
-    assert_int_equal(r, CB_OK);
-}
+static void load_fixture(int i, cb_mesh *m) { assert_int_equal(fx_fixture(i, m), CB_OK); }
 
 
 static int keep_outside(const double p[3], void *user)

@@ -41,4 +41,16 @@ int fx_keep_inside(const double p[3], void *user);
 /* Distance from p to the triangle mesh surface. */
 double fx_surface_distance(const cb_mesh *m, const double p[3]);
 
+/* The five acceptance cages by index: tetra, cube [-1,1]^3, L, U, star. */
+#define FX_NFIX 5
+extern const char *const fx_fixture_names[FX_NFIX];
+cb_result fx_fixture(int i, cb_mesh *m);
+/* Outward unit normal of triangle t. */
+void fx_unit_normal(const cb_mesh *m, size_t t, double n[3]);
+/* The acceptance point set of a cage (malloc'ed, NULL on failure): random
+ * points inside (margin 1e-3 diag), random points in a box twice the cage's
+ * size, points 1e-6 diag off every face (both sides), edge and vertex, and
+ * points exactly on every vertex, edge midpoint and face. */
+double *fx_acceptance_points(const cb_mesh *m, size_t *count, unsigned long long seed);
+
 #endif
