@@ -30,7 +30,7 @@
 #define NEAR_TOL 2.0
 
 /* Affine coordinates of p in the frame of triangle t: p = sum a_k v_k + b n. */
-static void face_frame(const double *verts, const uint32_t *f, const double *n,
+void cb_face_frame(const double *verts, const uint32_t *f, const double *n,
                        const double p[3], double alpha[3], double *beta)
 {
     const double *v[3] = {verts + 3 * (size_t)f[0], verts + 3 * (size_t)f[1],
@@ -147,7 +147,7 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
                 if (wn >= 0.5) continue;
                 if (!searched) cb_surface_closest(cage->verts, cage->tris, nt, p, &t, NULL);
             }
-            face_frame(cage->verts, cage->tris + 3 * t, normals + 3 * t, p, alpha, &beta);
+            cb_face_frame(cage->verts, cage->tris + 3 * t, normals + 3 * t, p, alpha, &beta);
             for (int k = 0; k < 3; k++) phi[cage->tris[3 * t + k]] += alpha[k];
             psi[t] += beta;
         }

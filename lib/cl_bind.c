@@ -12,6 +12,7 @@
  * kernel in its raw mode (rows not normalized, flagged rows left to the
  * caller) for interior-distance MVC (lib/imvc.c). */
 #include "cl_internal.h"
+#include "coords_internal.h"
 
 #include <math.h>
 #include <string.h>
@@ -218,25 +219,10 @@ static void green_extend(const cb_mesh *cage, const double *normals, const doubl
     double dist = cb_surface_closest(cage->verts, cage->tris, cage->ntris, p, &t, NULL);
     if (dist <= tol) memset(row, 0, (nv + cage->ntris) * sizeof *row);
     const uint32_t *f = cage->tris + 3 * t;
-    const double *v[3] = {cage->verts + 3 * (size_t)f[0], cage->verts + 3 * (size_t)f[1],
-                          cage->verts + 3 * (size_t)f[2]};
-    double u[3], w[3], N[3];
-    for (int c = 0; c < 3; c++) u[c] = v[1][c] - v[0][c], w[c] = v[2][c] - v[0][c];
-    N[0] = u[1] * w[2] - u[2] * w[1];
-    N[1] = u[2] * w[0] - u[0] * w[2];
-    N[2] = u[0] * w[1] - u[1] * w[0];
-    double n2 = N[0] * N[0] + N[1] * N[1] + N[2] * N[2];
-    for (int k = 0; k < 3; k++) {
-        const double *a = v[(k + 1) % 3], *b = v[(k + 2) % 3];
-        double ea[3], g[3], x[3];
-        for (int c = 0; c < 3; c++) ea[c] = a[c] - p[c], g[c] = b[c] - a[c];
-        x[0] = ea[1] * g[2] - ea[2] * g[1];
-        x[1] = ea[2] * g[0] - ea[0] * g[2];
-        x[2] = ea[0] * g[1] - ea[1] * g[0];
-        row[f[k]] += n2 > 0 ? (x[0] * N[0] + x[1] * N[1] + x[2] * N[2]) / n2 : 1.0 / 3.0;
-    }
-    const double *n = normals + 3 * t;
-    row[nv + t] += n[0] * (p[0] - v[0][0]) + n[1] * (p[1] - v[0][1]) + n[2] * (p[2] - v[0][2]);
+    double alpha[3], beta;
+    cb_face_frame(cage->verts, f, normals + 3 * t, p, alpha, &beta);
+    for (int k = 0; k < 3; k++) row[f[k]] += alpha[k];
+    row[nv + t] += beta;
 }
 
 /* cb_bind_cl, or with raw_flag (MVC only) the kernel's unnormalized weights:

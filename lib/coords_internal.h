@@ -63,4 +63,10 @@ void cb_green_ctx_free(cb_green_ctx *c);
 void cb_green_ctx_point(cb_green_ctx *c, const double p[3], double *phi,
                         double *psi, double *plane_min);
 
+/* Affine coordinates of p in the frame of triangle f (vertex indices) with
+ * outward unit normal n: p = sum_k alpha_k v_k + beta n (Lipman et al. 2008,
+ * section 4.1: the exterior extension of Green coordinates). */
+void cb_face_frame(const double *verts, const uint32_t *f, const double *n,
+                   const double p[3], double alpha[3], double *beta);
+
 #endif
