@@ -175,6 +175,220 @@ static void classify_agrees_with_its_definition_near_the_surface(void **state)
     }
 }
 
+/* The definition classification implements: ON within tol_rel * diag of the
+ * surface (brute-force closest point), else INSIDE iff winding > 0.5. */
+static uint8_t defined_class(const cb_mesh *m, const double p[3], double tol)
+{
+    if (cb_surface_closest(m->verts, m->tris, m->ntris, p, NULL, NULL) <= tol) return CB_ON;
+    return cb_winding_number(m, p) > 0.5 ? CB_INSIDE : CB_OUTSIDE;
+}
+
+/* Classifies pts in one call (the ray-grid path for a closed cage, n >= 64)
+ * and point by point (the winding path), and checks both against the
+ * definition; returns the counts of the batch call. */
+static void expect_definition(const cb_mesh *m, const double *p, size_t n, double tol_rel,
+                              const char *what, size_t counts[3])
+{
+    assert_true(n >= 64);
+    uint8_t *cls = malloc(n);
+    assert_non_null(cls);
+    cb_error err = {0};
+    assert_int_equal(cb_classify_points(m, p, n, tol_rel, cls, counts, &err), CB_OK);
+    double tol = tol_rel * cb_mesh_diagonal(m);
+    size_t mismatch = 0, c[3] = {0, 0, 0};
+    for (size_t i = 0; i < n; i++) {
+        uint8_t one, expect = defined_class(m, p + 3 * i, tol);
+        assert_int_equal(cb_classify_points(m, p + 3 * i, 1, tol_rel, &one, NULL, &err), CB_OK);
+        if (cls[i] != expect || one != expect) {
+            if (mismatch++ < 5)
+                print_message("%s: point %zu (%.17g %.17g %.17g): batch %d single %d definition %d\n",
+                              what, i, p[3 * i], p[3 * i + 1], p[3 * i + 2], cls[i], one, expect);
+        }
+        c[cls[i]]++;
+    }
+    assert_int_equal(mismatch, 0);
+    for (int k = 0; k < 3; k++) assert_int_equal(c[k], counts[k]);
+    free(cls);
+}
+
+/* Torus of genus 1: a 3x3x1 voxel ring with the centre cell empty. */
+static cb_result ring(cb_mesh *m) { return fx_voxels(m, 3, 3, 1, "xxxx.xxxx"); }
+
+/* Random points, exact vertices / edge points / face points, points exactly
+ * in the planes of faces, on x-rays through vertices and along edges (the
+ * ray-crossing ties), and 1e-12 diag off faces, with a band that takes the
+ * 1e-12 points in (1e-10) and one that leaves them out (1e-14). */
+static double *hard_points(const cb_mesh *m, size_t *count, unsigned seed)
+{
+    size_t nv = m->nverts, nt = m->ntris;
+    size_t cap = 400 + nv * 8 + nt * 14;
+    double *p = malloc(3 * cap * sizeof *p);
+    assert_non_null(p);
+    double lo[3], hi[3], blo[3], bhi[3];
+    cb_mesh_bbox(m, lo, hi);
+    for (int k = 0; k < 3; k++) blo[k] = lo[k] - 0.25 * (hi[k] - lo[k]), bhi[k] = hi[k] + 0.25 * (hi[k] - lo[k]);
+    double *rnd = fx_points_in_box(400, blo, bhi, NULL, NULL, seed);
+    assert_non_null(rnd);
+    memcpy(p, rnd, 400 * 3 * sizeof *p);
+    free(rnd);
+    size_t n = 400;
+    fx_rng g;
+    fx_rng_seed(&g, seed + 1);
+    double diag = cb_mesh_diagonal(m);
+    for (size_t v = 0; v < nv; v++) {
+        const double *q = m->verts + 3 * v;
+        double x[4] = {blo[0], lo[0] + fx_uniform(&g) * (hi[0] - lo[0]), q[0], bhi[0]};
+        for (int s = 0; s < 4; s++, n++) /* on the x-line through the vertex */
+            p[3 * n] = x[s], p[3 * n + 1] = q[1], p[3 * n + 2] = q[2];
+        for (int s = 0; s < 2; s++, n++) { /* same y (or z), random rest: rays over edge lines */
+            p[3 * n] = blo[0] + fx_uniform(&g) * (bhi[0] - blo[0]);
+            p[3 * n + 1] = s ? q[1] : blo[1] + fx_uniform(&g) * (bhi[1] - blo[1]);
+            p[3 * n + 2] = s ? blo[2] + fx_uniform(&g) * (bhi[2] - blo[2]) : q[2];
+        }
+        for (int s = 0; s < 2; s++, n++) /* x-line through the vertex, shifted in x by a bit */
+            p[3 * n] = q[0] + (s ? 1e-12 : -1e-12) * diag, p[3 * n + 1] = q[1], p[3 * n + 2] = q[2];
+    }
+    for (size_t t = 0; t < nt; t++) {
+        const double *v[3];
+        for (int k = 0; k < 3; k++) v[k] = m->verts + 3 * (size_t)m->tris[3 * t + k];
+        double nrm[3];
+        fx_unit_normal(m, t, nrm);
+        /* face centroid and edge midpoint, exact on and 1e-12 diag off */
+        for (int s = 0; s < 3; s++, n++)
+            for (int k = 0; k < 3; k++)
+                p[3 * n + k] = (v[0][k] + v[1][k] + v[2][k]) / 3 + (s - 1) * 1e-12 * diag * nrm[k];
+        for (int s = 0; s < 3; s++, n++)
+            for (int k = 0; k < 3; k++) p[3 * n + k] = 0.5 * (v[s][k] + v[(s + 1) % 3][k]);
+        /* In the face's plane, outside the face: for an axis-aligned face
+         * the constant coordinate is copied, so the point is exactly in it. */
+        int axis = -1;
+        for (int k = 0; k < 3; k++)
+            if (v[0][k] == v[1][k] && v[1][k] == v[2][k]) axis = k;
+        for (int s = 0; s < 4; s++, n++) {
+            double a = 3 * fx_uniform(&g) - 1, b = 3 * fx_uniform(&g) - 1;
+            for (int k = 0; k < 3; k++)
+                p[3 * n + k] = k == axis ? v[0][k] : v[0][k] + a * (v[1][k] - v[0][k]) + b * (v[2][k] - v[0][k]);
+        }
+        /* on the x-ray through the edge midpoint and the centroid, in front */
+        for (int s = 0; s < 4; s++, n++) {
+            double c[3];
+            for (int k = 0; k < 3; k++) c[k] = s < 3 ? 0.5 * (v[s][k] + v[(s + 1) % 3][k]) : (v[0][k] + v[1][k] + v[2][k]) / 3;
+            p[3 * n] = c[0] - (0.01 + fx_uniform(&g)) * diag, p[3 * n + 1] = c[1], p[3 * n + 2] = c[2];
+        }
+    }
+    assert_true(n <= cap);
+    *count = n;
+    return p;
+}
+
+static void classify_by_ray_matches_the_winding_definition_on_hard_points(void **state)
+{
+    for (int f = 0; f <= NFIX; f++) {
+        cb_mesh m;
+        if (f < NFIX)
+            load_fixture(f, &m);
+        else
+            assert_int_equal(ring(&m), CB_OK);
+        size_t n, counts[3];
+        double *p = hard_points(&m, &n, 300 + (unsigned)f);
+        const double tols[3] = {1e-10, 1e-14, 1e-3};
+        for (int s = 0; s < 3; s++) {
+            expect_definition(&m, p, n, tols[s], f < NFIX ? fix_names[f] : "ring", counts);
+            print_message("ray %-6s tol %.0e: %zu points, in %zu out %zu on %zu\n",
+                          f < NFIX ? fix_names[f] : "ring", tols[s], n, counts[CB_INSIDE],
+                          counts[CB_OUTSIDE], counts[CB_ON]);
+            assert_true(counts[CB_INSIDE] > 0 && counts[CB_OUTSIDE] > 0 && counts[CB_ON] > 0);
+        }
+        free(p);
+        cb_mesh_free(&m);
+    }
+}
+
+static void classify_by_ray_on_the_acceptance_points_matches_the_definition(void **state)
+{
+    for (int f = 0; f <= NFIX; f++) {
+        cb_mesh m;
+        if (f < NFIX)
+            load_fixture(f, &m);
+        else
+            assert_int_equal(ring(&m), CB_OK);
+        size_t n, counts[3];
+        double *p = fx_acceptance_points(&m, &n, 40 + (unsigned)f);
+        assert_non_null(p);
+        expect_definition(&m, p, n, 1e-9, "acceptance", counts);
+        free(p);
+        cb_mesh_free(&m);
+    }
+}
+
+/* The ring's hole: a point in the hole is outside though the x-ray through
+ * it crosses the ring twice, and one in the ring's body is inside. */
+static void classify_sees_the_hole_of_the_ring(void **state)
+{
+    cb_mesh m;
+    assert_int_equal(ring(&m), CB_OK);
+    double p[3 * 64];
+    for (int i = 0; i < 64; i++) {
+        p[3 * i] = 0.25 + 2.5 * (i % 8) / 7.0; /* x across the ring */
+        p[3 * i + 1] = 1.5, p[3 * i + 2] = 0.1 + 0.8 * (i / 8) / 7.0;
+    }
+    uint8_t cls[64];
+    size_t counts[3];
+    cb_error err = {0};
+    assert_int_equal(cb_classify_points(&m, p, 64, 1e-10, cls, counts, &err), CB_OK);
+    for (int i = 0; i < 64; i++) {
+        int in_hole = p[3 * i] > 1 && p[3 * i] < 2;
+        assert_int_equal(cls[i], in_hole ? CB_OUTSIDE : CB_INSIDE);
+    }
+    assert_int_equal(counts[CB_ON], 0);
+    cb_mesh_free(&m);
+}
+
+/* Closed meshes that are not a validated cage: two overlapping cubes
+ * (winding 2 in the overlap: inside) and an inward cube (winding -1:
+ * outside). An open cube (one face gone) is no cycle and takes the winding
+ * path; all agree with the definition. */
+static void classify_handles_overlapping_inverted_and_open_meshes(void **state)
+{
+    cb_mesh a, b;
+    assert_int_equal(fx_cube(&a, 0.0, 2.0), CB_OK);
+    assert_int_equal(fx_cube(&b, 1.0, 3.0), CB_OK);
+    cb_mesh two = {0};
+    two.nverts = a.nverts + b.nverts, two.ntris = a.ntris + b.ntris;
+    two.verts = malloc(3 * two.nverts * sizeof *two.verts);
+    two.tris = malloc(3 * two.ntris * sizeof *two.tris);
+    assert_non_null(two.verts);
+    assert_non_null(two.tris);
+    memcpy(two.verts, a.verts, 3 * a.nverts * sizeof *a.verts);
+    memcpy(two.verts + 3 * a.nverts, b.verts, 3 * b.nverts * sizeof *b.verts);
+    for (size_t i = 0; i < 3 * a.ntris; i++) two.tris[i] = a.tris[i];
+    for (size_t i = 0; i < 3 * b.ntris; i++) two.tris[3 * a.ntris + i] = b.tris[i] + (uint32_t)a.nverts;
+    size_t n, counts[3];
+    double *p = hard_points(&two, &n, 900);
+    expect_definition(&two, p, n, 1e-10, "two cubes", counts);
+    assert_true(counts[CB_INSIDE] > 0);
+    const double mid[3] = {1.5, 1.5, 1.5};
+    assert_true(fabs(cb_winding_number(&two, mid) - 2.0) < 1e-12);
+    free(p);
+
+    /* inward: swap two corners of every triangle */
+    for (size_t t = 0; t < a.ntris; t++) {
+        uint32_t s = a.tris[3 * t + 1];
+        a.tris[3 * t + 1] = a.tris[3 * t + 2], a.tris[3 * t + 2] = s;
+    }
+    p = hard_points(&a, &n, 901);
+    expect_definition(&a, p, n, 1e-10, "inward cube", counts);
+    assert_int_equal(counts[CB_INSIDE], 0);
+    free(p);
+
+    /* open: the last face (two triangles) removed */
+    b.ntris -= 2;
+    p = hard_points(&b, &n, 902);
+    expect_definition(&b, p, n, 1e-10, "open cube", counts);
+    free(p);
+    cb_mesh_free(&a), cb_mesh_free(&b), cb_mesh_free(&two);
+}
+
 static void classify_rejects_bad_input(void **state)
 {
     cb_mesh m;
@@ -203,6 +417,10 @@ int main(void)
         cmocka_unit_test(surface_closest_finds_the_face_edge_or_vertex),
         cmocka_unit_test(classify_counts_inside_outside_and_on),
         cmocka_unit_test(classify_agrees_with_its_definition_near_the_surface),
+        cmocka_unit_test(classify_by_ray_matches_the_winding_definition_on_hard_points),
+        cmocka_unit_test(classify_by_ray_on_the_acceptance_points_matches_the_definition),
+        cmocka_unit_test(classify_sees_the_hole_of_the_ring),
+        cmocka_unit_test(classify_handles_overlapping_inverted_and_open_meshes),
         cmocka_unit_test(classify_rejects_bad_input),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
