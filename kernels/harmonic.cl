@@ -35,11 +35,12 @@ static float harm_hsum(float16 v)
 }
 
 /* Gauss-Seidel half sweep over unknowns [first, first + count) (one
- * colour: they are not each other's neighbours). has_f: add f (coarse
- * levels). maxc (when want_max): per work-item largest change. */
+ * colour: they are not each other's neighbours), over-relaxed by omega.
+ * has_f: add f (coarse levels). maxc (when want_max): per work-item largest
+ * change. */
 __kernel void harm_smooth(__global float *u, __global const float *f, int has_f,
                           __global const int *nb, uint first, uint count, uint cp16,
-                          int want_max, __global float *maxc)
+                          float omega, int want_max, __global float *maxc)
 {
     size_t k = get_global_id(0), j = get_global_id(1);
     if (j >= count) return;
@@ -47,60 +48,66 @@ __kernel void harm_smooth(__global float *u, __global const float *f, int has_f,
     float16 s = harm_nsum(u, nb, i, cp, k16);
     if (has_f) s += vload16(0, f + i * cp + k16);
     s *= (1.0f / 6.0f);
-    if (want_max) {
+    if (omega != 1.0f || want_max) {
         float16 old = vload16(0, u + i * cp + k16);
-        maxc[j * cp16 + k] = harm_hmax(fabs(s - old));
+        if (omega != 1.0f) s = old + omega * (s - old);
+        if (want_max) maxc[j * cp16 + k] = harm_hmax(fabs(s - old));
     }
     vstore16(s, 0, u + i * cp + k16);
 }
 
+/* Residual f + sum(neighbours) - 6 u of unknowns first + [0, count)
+ * (has_f: coarse levels); store_r: into r[0, count); want_part: per
+ * work-item squared sums. */
+__kernel void harm_resid(__global const float *u, __global const float *f, int has_f,
+                         __global const int *nb, uint first, uint count, uint cp16, int store_r,
+                         __global float *r, int want_part, __global float *part)
+{
+    size_t k = get_global_id(0), j = get_global_id(1);
+    if (j >= count) return;
+    size_t i = first + j;
+    size_t cp = (size_t)cp16 * 16, k16 = k * 16;
+    float16 v = harm_nsum(u, nb, i, cp, k16) - 6.0f * HARM_LOAD(i);
+    if (has_f) v += vload16(0, f + i * cp + k16);
+    if (store_r) vstore16(v, 0, r + j * cp + k16);
+    if (want_part) part[j * cp16 + k] = harm_hsum(v * v);
+}
+
 /* f of the coarse unknown i = (2h)^2/h^2 * mean of its children's fine
- * residuals = 0.5 * their sum. */
-__kernel void harm_restrict(__global const float *uf, __global const float *ff, int has_f,
-                            __global const int *nbf, __global const int *child, uint count,
+ * residuals = 0.5 * their sum; after a black half sweep only the red
+ * children (index bits 0, 3, 5, 6) have a residual, and r holds it. */
+__kernel void harm_restrict(__global const float *r, __global const int *child, uint count,
                             uint cp16, __global float *fc)
 {
     size_t k = get_global_id(0), i = get_global_id(1);
     if (i >= count) return;
     size_t cp = (size_t)cp16 * 16, k16 = k * 16;
+    __global const int *ch = child + 8 * i;
+    int c0 = ch[0], c3 = ch[3], c5 = ch[5], c6 = ch[6];
     float16 acc = (float16)(0.0f);
-    __global const float *u = uf;
-    for (int b = 0; b < 8; b++) {
-        int ch = child[8 * i + (size_t)b];
-        if (ch < 0) continue;
-        float16 r = harm_nsum(uf, nbf, (size_t)ch, cp, k16) - 6.0f * HARM_LOAD(ch);
-        if (has_f) r += vload16(0, ff + (size_t)ch * cp + k16);
-        acc += r;
-    }
+    if (c0 >= 0) acc += vload16(0, r + (size_t)c0 * cp + k16);
+    if (c3 >= 0) acc += vload16(0, r + (size_t)c3 * cp + k16);
+    if (c5 >= 0) acc += vload16(0, r + (size_t)c5 * cp + k16);
+    if (c6 >= 0) acc += vload16(0, r + (size_t)c6 * cp + k16);
     vstore16(0.5f * acc, 0, fc + i * cp + k16);
 }
 
 __constant float harm_pro_w[8] = {27.f / 64, 9.f / 64, 9.f / 64, 3.f / 64,
                                   9.f / 64,  3.f / 64, 3.f / 64, 1.f / 64};
 
-/* u of fine unknown i += trilinear interpolation of the coarse correction
- * (the coarse zero slot holds zeros, so it needs no test). */
+/* u of fine unknown first + j += trilinear interpolation of the coarse
+ * correction (the coarse zero slot holds zeros, so it needs no test). */
 __kernel void harm_prolong(__global float *uf, __global const int *pro,
-                           __global const float *uc, uint count, uint cp16)
+                           __global const float *uc, uint first, uint count, uint cp16)
 {
     size_t k = get_global_id(0), i = get_global_id(1);
     if (i >= count) return;
+    i += first;
     size_t cp = (size_t)cp16 * 16, k16 = k * 16;
     __global const float *u = uc;
     float16 acc = vload16(0, uf + i * cp + k16);
     for (int b = 0; b < 8; b++) acc += harm_pro_w[b] * HARM_LOAD(pro[8 * i + (size_t)b]);
     vstore16(acc, 0, uf + i * cp + k16);
-}
-
-/* Per work-item squared residual of level 0 (Laplace, no f). */
-__kernel void harm_norm2(__global const float *u, __global const int *nb, uint count, uint cp16,
-                         __global float *part)
-{
-    size_t k = get_global_id(0), i = get_global_id(1);
-    if (i >= count) return;
-    size_t cp = (size_t)cp16 * 16, k16 = k * 16;
-    float16 r = harm_nsum(u, nb, i, cp, k16) - 6.0f * HARM_LOAD(i);
-    part[i * cp16 + k] = harm_hsum(r * r);
 }
 
 /* Plain Jacobi sweep un = mean of neighbours in u; per work-item largest

@@ -8,7 +8,8 @@
  *
  * Solver (GUIDE §4): plain Jacobi needs O(n^2) sweeps, so the default is a
  * cell-centred geometric multigrid on the masked grid — red-black
- * Gauss-Seidel smoothing, averaged residual restriction, trilinear
+ * Gauss-Seidel smoothing, averaged residual restriction (of the red
+ * children only: the black ones have none after a black half sweep), trilinear
  * prolongation (orders 1 + 2 > 2, Trottenberg et al., "Multigrid", §2.9),
  * coarse cells unknown when most (6 of 8) of their children are; the big
  * levels' steps run on all cores (threads over index ranges). Conjugate gradients and plain
@@ -499,6 +500,7 @@ typedef struct cpu_ctx {
 typedef struct par_job {
     const cpu_ctx *c;
     int level, colour, want_max;
+    float omega;
     double sum[MAX_THREADS];
     float max[MAX_THREADS];
 } par_job;
@@ -560,7 +562,9 @@ static float job_max(const par_job *j)
     return m;
 }
 
-static inline void smooth_one(const cb_hm_level *l, size_t cp, size_t i, float *mx)
+/* Gauss-Seidel update of unknown i, over-relaxed by omega (1: plain):
+ * u += omega * ((sum of neighbours + f) / 6 - u). */
+static inline void smooth_one(const cb_hm_level *l, size_t cp, size_t i, float omega, float *mx)
 {
     /* restrict: a cell's slot never overlaps its neighbours' slots */
     float *u = l->u;
@@ -577,16 +581,15 @@ static inline void smooth_one(const cb_hm_level *l, size_t cp, size_t i, float *
                    (n4[k0 + j] + n5[k0 + j]);
         if (fi)
             for (int j = 0; j < CB_HM_LANES; j++) s[j] += fi[k0 + j];
-        if (mx) {
+        for (int j = 0; j < CB_HM_LANES; j++) s[j] *= (1.0f / 6.0f);
+        if (omega != 1.0f)
+            for (int j = 0; j < CB_HM_LANES; j++) s[j] = ui[k0 + j] + omega * (s[j] - ui[k0 + j]);
+        if (mx)
             for (int j = 0; j < CB_HM_LANES; j++) {
-                float v = s[j] * (1.0f / 6.0f);
-                float d = fabsf(v - ui[k0 + j]);
+                float d = fabsf(s[j] - ui[k0 + j]);
                 mx[j] = mx[j] > d ? mx[j] : d;
-                ui[k0 + j] = v;
             }
-        } else {
-            for (int j = 0; j < CB_HM_LANES; j++) ui[k0 + j] = s[j] * (1.0f / 6.0f);
-        }
+        for (int j = 0; j < CB_HM_LANES; j++) ui[k0 + j] = s[j];
     }
 }
 
@@ -595,35 +598,47 @@ HOT static void smooth_range(par_job *j, size_t a, size_t b, int t)
     const cb_hm_level *l = &j->c->p->lev[j->level];
     const size_t off = j->colour ? l->nred : 0;
     float mx[CB_HM_LANES] = {0};
-    for (size_t i = off + a; i < off + b; i++) smooth_one(l, j->c->p->cp, i, j->want_max ? mx : NULL);
+    for (size_t i = off + a; i < off + b; i++)
+        smooth_one(l, j->c->p->cp, i, j->omega, j->want_max ? mx : NULL);
     float m = 0;
     for (int k = 0; k < CB_HM_LANES; k++) m = m > mx[k] ? m : mx[k];
     j->max[t] = m;
 }
 
-static cb_result cpu_smooth(void *ctx, int level, int colour, float *maxc, cb_error *err)
+static cb_result cpu_smooth(void *ctx, int level, int colour, float omega, float *maxc,
+                            cb_error *err)
 {
     cpu_ctx *c = ctx;
     const cb_hm_level *l = &c->p->lev[level];
     par_job j;
-    j.c = c, j.level = level, j.colour = colour, j.want_max = maxc != NULL;
+    j.c = c, j.level = level, j.colour = colour, j.want_max = maxc != NULL, j.omega = omega;
     par_for(c, &j, smooth_range, colour ? l->nunk - l->nred : l->nred);
     if (maxc) *maxc = job_max(&j);
     return CB_OK;
 }
 
 /* r = f + sum(neighbours) - 6 u at unknown i, into r[cp]. */
-static inline void residual_one(const cb_hm_level *l, size_t cp, size_t i, float *r)
+static inline void residual_one(const cb_hm_level *l, size_t cp, size_t i, float *restrict r)
 {
-    const float *u = l->u, *ui = u + i * cp;
+    const float *u = l->u, *restrict ui = u + i * cp;
     const int32_t *nb = l->nb + 6 * i;
-    const float *n0 = u + (size_t)nb[0] * cp, *n1 = u + (size_t)nb[1] * cp,
-                *n2 = u + (size_t)nb[2] * cp, *n3 = u + (size_t)nb[3] * cp,
-                *n4 = u + (size_t)nb[4] * cp, *n5 = u + (size_t)nb[5] * cp;
-    for (size_t k = 0; k < cp; k++)
-        r[k] = ((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k]) - 6.0f * ui[k] +
-               (l->f ? l->f[i * cp + k] : 0.0f);
+    const float *restrict n0 = u + (size_t)nb[0] * cp, *restrict n1 = u + (size_t)nb[1] * cp,
+                *restrict n2 = u + (size_t)nb[2] * cp, *restrict n3 = u + (size_t)nb[3] * cp,
+                *restrict n4 = u + (size_t)nb[4] * cp, *restrict n5 = u + (size_t)nb[5] * cp;
+    const float *restrict fi = l->f ? l->f + i * cp : NULL;
+    for (size_t k0 = 0; k0 < cp; k0 += CB_HM_LANES) {
+        for (int j = 0; j < CB_HM_LANES; j++) {
+            size_t k = k0 + (size_t)j;
+            r[k] = (((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k])) - 6.0f * ui[k];
+        }
+        if (fi)
+            for (int j = 0; j < CB_HM_LANES; j++) r[k0 + (size_t)j] += fi[k0 + (size_t)j];
+    }
 }
+
+/* Children of a coarse cell whose index bits (one per axis) have an even
+ * sum: the red ones, (x + y + z) even, as the coarse cell's corner is even. */
+static const int red_child[4] = {0, 3, 5, 6};
 
 HOT static void restrict_range(par_job *j, size_t a, size_t b, int t)
 {
@@ -634,8 +649,8 @@ HOT static void restrict_range(par_job *j, size_t a, size_t b, int t)
     for (size_t i = a; i < b; i++) {
         float *fi = l->f + i * cp;
         memset(fi, 0, cp * sizeof(float));
-        for (int q = 0; q < 8; q++) {
-            int32_t ch = l->child[8 * i + (size_t)q];
+        for (int q4 = 0; q4 < 4; q4++) {
+            int32_t ch = l->child[8 * i + (size_t)red_child[q4]];
             if (ch < 0) continue;
             residual_one(f, cp, (size_t)ch, r);
             for (size_t k = 0; k < cp; k++) fi[k] += r[k];
@@ -661,7 +676,7 @@ HOT static void prolong_range(par_job *j, size_t a, size_t b, int t)
     const size_t cp = j->c->p->cp;
     cb_hm_level *f = &j->c->p->lev[j->level];
     const cb_hm_level *l = &j->c->p->lev[j->level + 1];
-    for (size_t i = a; i < b; i++) {
+    for (size_t i = f->nred + a; i < f->nred + b; i++) {
         float *ui = f->u + i * cp;
         for (int q = 0; q < 8; q++) {
             int32_t s = f->pro[8 * i + (size_t)q];
@@ -677,7 +692,7 @@ static cb_result cpu_prolong(void *ctx, int level, cb_error *err)
     cpu_ctx *c = ctx;
     par_job j;
     j.c = c, j.level = level;
-    par_for(c, &j, prolong_range, c->p->lev[level].nunk);
+    par_for(c, &j, prolong_range, c->p->lev[level].nunk - c->p->lev[level].nred);
     return CB_OK;
 }
 
@@ -696,12 +711,12 @@ HOT static void norm2_range(par_job *j, size_t a, size_t b, int t)
     j->sum[t] = s;
 }
 
-static cb_result cpu_norm2(void *ctx, double *r2, cb_error *err)
+static cb_result cpu_norm2(void *ctx, int red_only, double *r2, cb_error *err)
 {
     cpu_ctx *c = ctx;
     par_job j;
     j.c = c;
-    par_for(c, &j, norm2_range, c->p->lev[0].nunk);
+    par_for(c, &j, norm2_range, red_only ? c->p->lev[0].nred : c->p->lev[0].nunk);
     *r2 = job_sum(&j);
     return CB_OK;
 }
@@ -759,7 +774,7 @@ static cb_result cpu_jacobi(void *ctx, double *r2, float *maxc, cb_error *err)
     return CB_OK;
 }
 
-static const cb_hm_ops cpu_ops = {cpu_smooth, cpu_restrict, cpu_prolong, cpu_norm2, cpu_jacobi};
+static const cb_hm_ops cpu_ops = {cpu_smooth, cpu_restrict, cpu_prolong, cpu_norm2, cpu_jacobi, NULL};
 
 /* ------------------------------------------------------------------------ */
 /* Solver drivers (shared by the CPU and the device)                          */
@@ -780,48 +795,90 @@ typedef struct solve_stats {
     double thesis_res;
 } solve_stats;
 
-static cb_result vcycle(const cb_hm_ops *ops, void *ctx, const cb_hm_problem *p, int li,
-                        double *work, float *maxc, cb_error *err)
+/* V(pre, post) cycle parameters, measured on the star cages (C = 42, 162;
+ * resolutions 32, 64) in fine-sweep equivalents to a residual of 1e-6,
+ * without over-relaxation: V(2,2) 39-45; V(2,1), V(1,2) 43-47; V(1,1) 42-48
+ * (10-12 cycles); V(3,2) 45. Pre and post must both be at least 1 (see
+ * cb_hm_ops). Over-relaxing some half sweeps (see vcycle) by SMOOTH_OMEGA
+ * took V(2,2) from 6-8 cycles to 4-5 at 32, 64 and 128 (omega 1.5: 4-6,
+ * 1.6-1.8: 4-5, 1.9 and 2.0: 5); red-black SOR as a multigrid smoother:
+ * Yavneh, "On red-black SOR smoothing in multigrid", SIAM J. Sci. Comput.
+ * 17 (1996). */
+#define PRE_SWEEPS 2
+#define POST_SWEEPS 2
+#define COARSE_SWEEPS 16
+#define SMOOTH_OMEGA 1.7
+
+/* host: a serial CPU context over the same problem, for the device's
+ * coarsest level (ops->sync_level moves its f and u). */
+static cb_result vcycle(const cb_hm_ops *ops, void *ctx, cb_hm_problem *p, int li,
+                        void *host, double *work, float *maxc, cb_error *err)
 {
     cb_result rc;
     const double scale = (double)p->lev[li].nunk / (double)p->lev[0].nunk;
     if (li == p->nlev - 1) {
-        /* Coarsest level: a few hundred unknowns, sweep it to near exactness. */
-        const int sweeps = p->nlev == 1 ? 2 : 60;
+        /* Coarsest level: a few hundred unknowns, swept COARSE_SWEEPS times
+         * (on the star cages at 32 and 64, 8 to 60 sweeps take the same
+         * number of cycles; none at all takes 17 instead of 7). For a device
+         * this runs on the host: one blocking read and one write instead of
+         * 2 * COARSE_SWEEPS tiny launches. */
+        const int sweeps = p->nlev == 1 ? 2 : COARSE_SWEEPS;
+        const cb_hm_ops *o = ops;
+        void *x = ctx;
+        if (li > 0 && ops->sync_level) {
+            if ((rc = ops->sync_level(ctx, li, 1, err)) != CB_OK) return rc;
+            memset(p->lev[li].u, 0, p->lev[li].nslots * p->cp * sizeof(float));
+            o = &cpu_ops, x = host;
+        }
         for (int s = 0; s < sweeps; s++) {
             int last = p->nlev == 1 && s == sweeps - 1;
             float m0 = 0, m1 = 0;
-            if ((rc = ops->smooth(ctx, li, 0, last ? &m0 : NULL, err)) != CB_OK) return rc;
-            if ((rc = ops->smooth(ctx, li, 1, last ? &m1 : NULL, err)) != CB_OK) return rc;
+            if ((rc = o->smooth(x, li, 0, 1.0f, last ? &m0 : NULL, err)) != CB_OK) return rc;
+            if ((rc = o->smooth(x, li, 1, 1.0f, last ? &m1 : NULL, err)) != CB_OK) return rc;
             if (last) *maxc = fmaxf(m0, m1);
         }
+        if (o != ops && (rc = ops->sync_level(ctx, li, 0, err)) != CB_OK) return rc;
         *work += sweeps * scale;
         return CB_OK;
     }
-    const int pre = 2, post = 2;
+    const int pre = PRE_SWEEPS, post = POST_SWEEPS;
+    /* Over-relaxed: all pre-smoothing half sweeps but the last (the
+     * restriction needs its zero black residual, cb_hm_ops) and the black
+     * post-smoothing ones but the last (the norm needs it). The first red
+     * post-smoothing half sweep must be exact (it ignores the unprolonged
+     * red values); over-relaxing the later red ones cost 2-3 cycles. */
+    const float om = (float)SMOOTH_OMEGA;
     for (int s = 0; s < pre; s++) {
-        if ((rc = ops->smooth(ctx, li, 0, NULL, err)) != CB_OK) return rc;
-        if ((rc = ops->smooth(ctx, li, 1, NULL, err)) != CB_OK) return rc;
+        if ((rc = ops->smooth(ctx, li, 0, om, NULL, err)) != CB_OK) return rc;
+        if ((rc = ops->smooth(ctx, li, 1, s == pre - 1 ? 1.0f : om, NULL, err)) != CB_OK) return rc;
     }
     if ((rc = ops->restrict_residual(ctx, li, err)) != CB_OK) return rc;
-    if ((rc = vcycle(ops, ctx, p, li + 1, work, maxc, err)) != CB_OK) return rc;
+    if ((rc = vcycle(ops, ctx, p, li + 1, host, work, maxc, err)) != CB_OK) return rc;
     if ((rc = ops->prolong(ctx, li, err)) != CB_OK) return rc;
     for (int s = 0; s < post; s++) {
         int last = li == 0 && s == post - 1;
         float m0 = 0, m1 = 0;
-        if ((rc = ops->smooth(ctx, li, 0, last ? &m0 : NULL, err)) != CB_OK) return rc;
-        if ((rc = ops->smooth(ctx, li, 1, last ? &m1 : NULL, err)) != CB_OK) return rc;
+        if ((rc = ops->smooth(ctx, li, 0, 1.0f, last ? &m0 : NULL, err)) != CB_OK) return rc;
+        if ((rc = ops->smooth(ctx, li, 1, s == post - 1 ? 1.0f : om, last ? &m1 : NULL, err)) !=
+            CB_OK)
+            return rc;
         if (last) *maxc = fmaxf(m0, m1);
     }
-    *work += (pre + post + 2) * scale; /* sweeps + residual/restrict + prolong */
+    /* sweeps, plus half a sweep each for the red-children restriction and
+     * the black-only prolongation */
+    *work += (pre + post + 1) * scale;
     return CB_OK;
 }
 
-static cb_result run_solver(const cb_hm_ops *ops, void *ctx, const cb_hm_problem *p,
+static cb_result run_solver(const cb_hm_ops *ops, void *ctx, cb_hm_problem *p,
                             const solve_params *sp, solve_stats *st, cb_error *err)
 {
     cb_result rc;
     double r2 = 0, r0;
+    cpu_ctx host;
+    memset(&host, 0, sizeof host);
+    host.p = p;
+    host.nthreads = 1;
     st->thesis_it = -1;
     st->thesis_res = 0;
     if (sp->solver == CB_SOLVER_JACOBI) {
@@ -845,16 +902,17 @@ static cb_result run_solver(const cb_hm_ops *ops, void *ctx, const cb_hm_problem
         }
         return CB_OK;
     }
-    if ((rc = ops->norm2(ctx, &r2, err)) != CB_OK) return rc;
+    if ((rc = ops->norm2(ctx, 0, &r2, err)) != CB_OK) return rc;
     r0 = sqrt(r2) > 0 ? sqrt(r2) : 1;
     st->fine_sweeps = 1;
     st->residual = sqrt(r2) / r0;
     for (int it = 0; it < sp->max_it && st->residual > sp->tol; it++) {
         double work = 0;
         float mx = 0;
-        if ((rc = vcycle(ops, ctx, p, 0, &work, &mx, err)) != CB_OK) return rc;
-        if ((rc = ops->norm2(ctx, &r2, err)) != CB_OK) return rc;
-        st->fine_sweeps += work + 1;
+        if ((rc = vcycle(ops, ctx, p, 0, &host, &work, &mx, err)) != CB_OK) return rc;
+        /* the cycle ended with a black half sweep (or a one-level sweep) */
+        if ((rc = ops->norm2(ctx, 1, &r2, err)) != CB_OK) return rc;
+        st->fine_sweeps += work + 0.5;
         st->iterations = it + 1;
         st->max_change = mx;
         st->residual = sqrt(r2) / r0;

@@ -1,23 +1,27 @@
-/* OpenCL side of the harmonic-coordinates solver: the five solver steps of
+/* OpenCL side of the harmonic-coordinates solver: the solver steps of
  * cb_hm_ops (red-black smoothing half sweep, residual restriction,
- * prolongation, residual norm, Jacobi sweep) as kernels of
- * kernels/harmonic.cl on the level arrays of a cb_hm_problem; lib/harmonic.c
- * keeps classification, boundary values, the V-cycle driver and sampling.
- * The kernels (float whatever REAL is) are built as a program of their
- * own. Reductions (largest change, residual norm) run in two
- * steps: per work-item values, then chunked sums on the device, and the
- * last few thousand partial sums in double on the host. */
+ * prolongation, residual norm, Jacobi sweep, coarsest-level transfer) as
+ * kernels of kernels/harmonic.cl on the level arrays of a cb_hm_problem;
+ * lib/harmonic.c keeps classification, boundary values, the V-cycle driver
+ * (it sweeps the tiny coarsest level on the host) and sampling. The kernels
+ * (float whatever REAL is) are built as a program of their own, once per
+ * engine context (a small cache below). All steps are enqueued without
+ * waiting; a V-cycle blocks twice, for the coarsest level's right-hand side
+ * and for the residual norm. Reductions (largest change, residual norm) run
+ * in two steps: per work-item values, then chunked sums on the device, and
+ * the last few thousand partial sums in double on the host. */
 #include "harmonic_internal.h"
 
 #include "cl_internal.h"
 
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-enum { HK_SMOOTH, HK_RESTRICT, HK_PROLONG, HK_NORM2, HK_JACOBI, HK_REDUCE, HK_COUNT };
-static const char *const hk_names[HK_COUNT] = {"harm_smooth", "harm_restrict", "harm_prolong",
-                                               "harm_norm2",  "harm_jacobi",   "harm_reduce"};
+enum { HK_SMOOTH, HK_RESID, HK_RESTRICT, HK_PROLONG, HK_JACOBI, HK_REDUCE, HK_COUNT };
+static const char *const hk_names[HK_COUNT] = {"harm_smooth", "harm_resid",  "harm_restrict",
+                                               "harm_prolong", "harm_jacobi", "harm_reduce"};
 #define REDUCE_CHUNK 256u
 #define HARM_FILE "harmonic.cl"
 
@@ -28,7 +32,7 @@ typedef struct hm_cl {
     cl_kernel k[HK_COUNT];
     cl_mem u[CB_HM_MAX_LEVELS], f[CB_HM_MAX_LEVELS], nb[CB_HM_MAX_LEVELS];
     cl_mem child[CB_HM_MAX_LEVELS], pro[CB_HM_MAX_LEVELS];
-    cl_mem u2, part, part2, red, dummy;
+    cl_mem u2, part, part2, red, dummy, r;
     size_t part_n;     /* floats in part / part2 */
     float *red_host;   /* part_n / REDUCE_CHUNK + 1 */
     cl_uint cp16;
@@ -44,8 +48,8 @@ static void release_all(hm_cl *c)
         for (int j = 0; j < 5; j++)
             if (*m[j]) clReleaseMemObject(*m[j]);
     }
-    cl_mem extra[5] = {c->u2, c->part, c->part2, c->red, c->dummy};
-    for (int j = 0; j < 5; j++)
+    cl_mem extra[6] = {c->u2, c->part, c->part2, c->red, c->dummy, c->r};
+    for (int j = 0; j < 6; j++)
         if (extra[j]) clReleaseMemObject(extra[j]);
     if (c->prog) clReleaseProgram(c->prog);
     free(c->red_host);
@@ -122,8 +126,8 @@ cleanup:
 /* The harmonic kernels get a program of their own, built from
  * harmonic.cl alone (the embedded copy, or the engine's kernel_dir): they
  * need no precision prelude, and a build error in another kernel file then
- * cannot take the harmonic solver down with it. PoCL caches the binary. */
-static cb_result build_program(hm_cl *c, cb_error *err)
+ * cannot take the harmonic solver down with it. */
+static cb_result build_program(cb_cl_engine *e, cl_program *out, cb_error *err)
 {
     cb_result rc = CB_OK;
     const char *text = NULL;
@@ -131,11 +135,12 @@ static cb_result build_program(hm_cl *c, cb_error *err)
     char *log = NULL;
     size_t tl = 0;
     cl_int st;
+    cl_program prog = NULL;
     for (const cb_embedded_kernel *k = cb_embedded_kernels; k->name; k++)
         if (!strcmp(k->name, HARM_FILE)) text = k->text;
-    if (c->e->kernel_dir[0]) {
+    if (e->kernel_dir[0]) {
         char path[1100];
-        snprintf(path, sizeof path, "%s/%s", c->e->kernel_dir, HARM_FILE);
+        snprintf(path, sizeof path, "%s/%s", e->kernel_dir, HARM_FILE);
         if ((rc = cb_read_whole_file(path, &file, &tl, err)) != CB_OK) goto cleanup;
         text = file;
     }
@@ -144,25 +149,82 @@ static cb_result build_program(hm_cl *c, cb_error *err)
                      HARM_FILE);
         goto cleanup;
     }
-    c->prog = clCreateProgramWithSource(c->e->ctx, 1, &text, NULL, &st);
+    prog = clCreateProgramWithSource(e->ctx, 1, &text, NULL, &st);
     CB_CL_ST(st, "clCreateProgramWithSource");
-    st = clBuildProgram(c->prog, 1, &c->e->device, "-cl-std=CL1.2", NULL, NULL);
+    st = clBuildProgram(prog, 1, &e->device, "-cl-std=CL1.2", NULL, NULL);
     if (st != CL_SUCCESS) {
         size_t ll = 0;
-        clGetProgramBuildInfo(c->prog, c->e->device, CL_PROGRAM_BUILD_LOG, 0, NULL, &ll);
+        clGetProgramBuildInfo(prog, e->device, CL_PROGRAM_BUILD_LOG, 0, NULL, &ll);
         log = malloc(ll + 1);
         if (log) {
             log[0] = '\0';
-            clGetProgramBuildInfo(c->prog, c->e->device, CL_PROGRAM_BUILD_LOG, ll, log, NULL);
+            clGetProgramBuildInfo(prog, e->device, CL_PROGRAM_BUILD_LOG, ll, log, NULL);
             log[ll] = '\0';
         }
         rc = cb_fail(err, CB_ERR_OPENCL, "", 0, -1, "harmonic: clBuildProgram failed: %s (%d): %.300s",
                      cb_cl_status_name(st), (int)st, log ? log : "(no build log)");
         goto cleanup;
     }
+    *out = prog;
+    prog = NULL;
 cleanup:
+    if (prog) clReleaseProgram(prog);
     free(file);
     free(log);
+    return rc;
+}
+
+/* Built programs by (context, device, kernel_dir): even with PoCL's binary
+ * cache a build costs tens of milliseconds per bind. An entry retains its
+ * context, so a context handle cannot be freed and reused by a new engine
+ * while the entry names it; the oldest entry is dropped when full. The
+ * engine struct is not ours to extend, hence this table (mutex-guarded:
+ * binds may run on several threads). Programs may be shared across
+ * threads; kernels (which hold arguments) are created per bind. A kernel
+ * file edited in kernel_dir is not reread while its entry lives. */
+#define PROG_CACHE 4
+typedef struct prog_entry {
+    cl_context ctx;
+    cl_device_id dev;
+    char kernel_dir[1024];
+    cl_program prog;
+    unsigned long stamp;
+} prog_entry;
+static prog_entry prog_cache[PROG_CACHE];
+static unsigned long prog_stamp;
+static pthread_mutex_t prog_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static cb_result get_program(hm_cl *c, cb_error *err)
+{
+    cb_result rc = CB_OK;
+    cb_cl_engine *e = c->e;
+    pthread_mutex_lock(&prog_lock);
+    prog_entry *hit = NULL, *victim = &prog_cache[0];
+    for (int i = 0; i < PROG_CACHE; i++) {
+        prog_entry *p = &prog_cache[i];
+        if (p->prog && p->ctx == e->ctx && p->dev == e->device && !strcmp(p->kernel_dir, e->kernel_dir))
+            hit = p;
+        if (!p->prog || (victim->prog && p->stamp < victim->stamp)) victim = p;
+    }
+    if (!hit) {
+        cl_program prog = NULL;
+        if ((rc = build_program(e, &prog, err)) != CB_OK) goto cleanup;
+        if (victim->prog) {
+            clReleaseProgram(victim->prog);
+            clReleaseContext(victim->ctx);
+        }
+        clRetainContext(e->ctx);
+        victim->ctx = e->ctx;
+        victim->dev = e->device;
+        snprintf(victim->kernel_dir, sizeof victim->kernel_dir, "%s", e->kernel_dir);
+        victim->prog = prog;
+        hit = victim;
+    }
+    hit->stamp = ++prog_stamp;
+    clRetainProgram(hit->prog);
+    c->prog = hit->prog;
+cleanup:
+    pthread_mutex_unlock(&prog_lock);
     return rc;
 }
 
@@ -178,7 +240,7 @@ cb_result cb_hm_cl_begin(void *engine, cb_hm_problem *prob, int jacobi, void **c
     c->e = e;
     c->p = prob;
     c->cp16 = (cl_uint)(prob->cp / 16);
-    if ((rc = build_program(c, err)) != CB_OK) goto cleanup;
+    if ((rc = get_program(c, err)) != CB_OK) goto cleanup;
     size_t wgmax = 256;
     for (int k = 0; k < HK_COUNT; k++) {
         c->k[k] = clCreateKernel(c->prog, hk_names[k], &st);
@@ -205,6 +267,9 @@ cb_result cb_hm_cl_begin(void *engine, cb_hm_problem *prob, int jacobi, void **c
             goto cleanup;
     }
     c->part_n = prob->lev[0].nunk * c->cp16;
+    /* red residuals of the largest level (coarse levels have fewer) */
+    if ((rc = make_buf(c, prob->lev[0].nred * cp * sizeof(float), NULL, &c->r, err)) != CB_OK)
+        goto cleanup;
     if ((rc = make_buf(c, c->part_n * sizeof(float), NULL, &c->part, err)) != CB_OK) goto cleanup;
     if ((rc = make_buf(c, (c->part_n / REDUCE_CHUNK + 1) * sizeof(float), NULL, &c->red, err)) != CB_OK)
         goto cleanup;
@@ -243,7 +308,8 @@ cleanup:
     return rc;
 }
 
-static cb_result cl_smooth(void *ctx, int level, int colour, float *maxc, cb_error *err)
+static cb_result cl_smooth(void *ctx, int level, int colour, float omega, float *maxc,
+                           cb_error *err)
 {
     cb_result rc = CB_OK;
     hm_cl *c = ctx;
@@ -259,8 +325,9 @@ static cb_result cl_smooth(void *ctx, int level, int colour, float *maxc, cb_err
     ARG(HK_SMOOTH, 4, first);
     ARG(HK_SMOOTH, 5, count);
     ARG(HK_SMOOTH, 6, c->cp16);
-    ARG(HK_SMOOTH, 7, want);
-    ARG(HK_SMOOTH, 8, c->part);
+    ARG(HK_SMOOTH, 7, omega);
+    ARG(HK_SMOOTH, 8, want);
+    ARG(HK_SMOOTH, 9, c->part);
     if ((rc = launch(c, HK_SMOOTH, count, err)) != CB_OK) goto cleanup;
     if (maxc) {
         double m;
@@ -271,24 +338,45 @@ cleanup:
     return rc;
 }
 
+/* Residual of unknowns first + [0, count) of a level: into c->r (store_r)
+ * and/or per work-item squares into c->part (want_part). */
+static cb_result cl_resid(hm_cl *c, int level, size_t first, size_t count, int store_r,
+                          int want_part, cb_error *err)
+{
+    cb_result rc = CB_OK;
+    cl_uint n = (cl_uint)count, f0 = (cl_uint)first;
+    cl_int has_f = level > 0, sr = store_r, wp = want_part;
+    cl_mem f = level ? c->f[level] : c->dummy;
+    ARG(HK_RESID, 0, c->u[level]);
+    ARG(HK_RESID, 1, f);
+    ARG(HK_RESID, 2, has_f);
+    ARG(HK_RESID, 3, c->nb[level]);
+    ARG(HK_RESID, 4, f0);
+    ARG(HK_RESID, 5, n);
+    ARG(HK_RESID, 6, c->cp16);
+    ARG(HK_RESID, 7, sr);
+    ARG(HK_RESID, 8, c->r);
+    ARG(HK_RESID, 9, wp);
+    ARG(HK_RESID, 10, c->part);
+    rc = launch(c, HK_RESID, count, err);
+cleanup:
+    return rc;
+}
+
 static cb_result cl_restrict(void *ctx, int level, cb_error *err)
 {
     cb_result rc = CB_OK;
     hm_cl *c = ctx;
     const cb_hm_level *L = &c->p->lev[level + 1];
     cl_uint count = (cl_uint)L->nunk;
-    cl_int has_f = level > 0;
-    cl_mem ff = level ? c->f[level] : c->dummy;
     if ((rc = zero_buf(c, c->u[level + 1], L->nslots * c->p->cp * sizeof(float), err)) != CB_OK)
         goto cleanup;
-    ARG(HK_RESTRICT, 0, c->u[level]);
-    ARG(HK_RESTRICT, 1, ff);
-    ARG(HK_RESTRICT, 2, has_f);
-    ARG(HK_RESTRICT, 3, c->nb[level]);
-    ARG(HK_RESTRICT, 4, c->child[level + 1]);
-    ARG(HK_RESTRICT, 5, count);
-    ARG(HK_RESTRICT, 6, c->cp16);
-    ARG(HK_RESTRICT, 7, c->f[level + 1]);
+    if ((rc = cl_resid(c, level, 0, c->p->lev[level].nred, 1, 0, err)) != CB_OK) goto cleanup;
+    ARG(HK_RESTRICT, 0, c->r);
+    ARG(HK_RESTRICT, 1, c->child[level + 1]);
+    ARG(HK_RESTRICT, 2, count);
+    ARG(HK_RESTRICT, 3, c->cp16);
+    ARG(HK_RESTRICT, 4, c->f[level + 1]);
     rc = launch(c, HK_RESTRICT, count, err);
 cleanup:
     return rc;
@@ -298,29 +386,47 @@ static cb_result cl_prolong(void *ctx, int level, cb_error *err)
 {
     cb_result rc = CB_OK;
     hm_cl *c = ctx;
-    cl_uint count = (cl_uint)c->p->lev[level].nunk;
+    const cb_hm_level *L = &c->p->lev[level];
+    cl_uint first = (cl_uint)L->nred, count = (cl_uint)(L->nunk - L->nred);
     ARG(HK_PROLONG, 0, c->u[level]);
     ARG(HK_PROLONG, 1, c->pro[level]);
     ARG(HK_PROLONG, 2, c->u[level + 1]);
-    ARG(HK_PROLONG, 3, count);
-    ARG(HK_PROLONG, 4, c->cp16);
+    ARG(HK_PROLONG, 3, first);
+    ARG(HK_PROLONG, 4, count);
+    ARG(HK_PROLONG, 5, c->cp16);
     rc = launch(c, HK_PROLONG, count, err);
 cleanup:
     return rc;
 }
 
-static cb_result cl_norm2(void *ctx, double *r2, cb_error *err)
+static cb_result cl_norm2(void *ctx, int red_only, double *r2, cb_error *err)
 {
     cb_result rc = CB_OK;
     hm_cl *c = ctx;
-    cl_uint count = (cl_uint)c->p->lev[0].nunk;
-    ARG(HK_NORM2, 0, c->u[0]);
-    ARG(HK_NORM2, 1, c->nb[0]);
-    ARG(HK_NORM2, 2, count);
-    ARG(HK_NORM2, 3, c->cp16);
-    ARG(HK_NORM2, 4, c->part);
-    if ((rc = launch(c, HK_NORM2, count, err)) != CB_OK) goto cleanup;
-    rc = reduce(c, c->part, c->part_n, 0, r2, err);
+    const cb_hm_level *L = &c->p->lev[0];
+    size_t count = red_only ? L->nred : L->nunk;
+    if ((rc = cl_resid(c, 0, 0, count, 0, 1, err)) != CB_OK) goto cleanup;
+    rc = reduce(c, c->part, count * c->cp16, 0, r2, err);
+cleanup:
+    return rc;
+}
+
+/* The coarsest level's f to the host (blocking: the host sweeps it next),
+ * or its u back (not blocking: the host array is next written after the
+ * following cycle's blocking read, which the in-order queue orders after
+ * this write). */
+static cb_result cl_sync_level(void *ctx, int level, int to_host, cb_error *err)
+{
+    cb_result rc = CB_OK;
+    hm_cl *c = ctx;
+    cb_hm_level *L = &c->p->lev[level];
+    const size_t cp = c->p->cp;
+    if (to_host)
+        CB_CL(clEnqueueReadBuffer(c->e->queue, c->f[level], CL_TRUE, 0, L->nunk * cp * sizeof(float),
+                                  L->f, 0, NULL, NULL));
+    else
+        CB_CL(clEnqueueWriteBuffer(c->e->queue, c->u[level], CL_FALSE, 0,
+                                   L->nslots * cp * sizeof(float), L->u, 0, NULL, NULL));
 cleanup:
     return rc;
 }
@@ -351,4 +457,5 @@ cleanup:
     return rc;
 }
 
-const cb_hm_ops cb_hm_cl_ops = {cl_smooth, cl_restrict, cl_prolong, cl_norm2, cl_jacobi};
+const cb_hm_ops cb_hm_cl_ops = {cl_smooth, cl_restrict, cl_prolong, cl_norm2, cl_jacobi,
+                                cl_sync_level};

@@ -40,20 +40,37 @@ typedef struct cb_hm_problem {
 extern const float cb_hm_pro_weight[8];
 
 /* The solver steps, implemented on the CPU (harmonic.c) and on a device
- * (harmonic_cl.c). ctx is the implementation's state. */
+ * (harmonic_cl.c). ctx is the implementation's state.
+ *
+ * Red-black Gauss-Seidel leaves the residual of the colour it just updated
+ * at zero (in exact arithmetic: u = (sum of neighbours + f) / 6 there), and
+ * a red update does not read the old red value. The V-cycle exploits both:
+ * pre-smoothing ends with a black half sweep, so the restriction needs the
+ * residuals of red children only; post-smoothing starts with a red half
+ * sweep, so the prolongation corrects black unknowns only; the residual
+ * norm after a cycle (which ends black) sums red unknowns only. Each of
+ * these is then half a fine sweep instead of a whole one. */
 typedef struct cb_hm_ops {
-    /* One Gauss-Seidel half sweep over one colour of a level; when maxc is
-     * non-NULL it receives the largest change of a value. */
-    cb_result (*smooth)(void *ctx, int level, int colour, float *maxc, cb_error *err);
-    /* f of level+1 = restricted residual of level; u of level+1 = 0. */
+    /* One Gauss-Seidel half sweep over one colour of a level, over-relaxed
+     * by omega (1: plain); when maxc is non-NULL it receives the largest
+     * change of a value. */
+    cb_result (*smooth)(void *ctx, int level, int colour, float omega, float *maxc, cb_error *err);
+    /* f of level+1 = restricted residual of level (red children only:
+     * called after a black half sweep); u of level+1 = 0. */
     cb_result (*restrict_residual)(void *ctx, int level, cb_error *err);
-    /* u of level += trilinear prolongation of u of level+1. */
+    /* u of level += trilinear prolongation of u of level+1, on the black
+     * unknowns only (a red half sweep follows). */
     cb_result (*prolong)(void *ctx, int level, cb_error *err);
-    /* Squared 2-norm of the level-0 residual, summed over all functions. */
-    cb_result (*norm2)(void *ctx, double *r2, cb_error *err);
+    /* Squared 2-norm of the level-0 residual, summed over all functions;
+     * red_only: over red unknowns (after a black half sweep). */
+    cb_result (*norm2)(void *ctx, int red_only, double *r2, cb_error *err);
     /* One plain Jacobi sweep on level 0; r2 gets the squared residual
      * norm of the iterate before the sweep, maxc the largest change. */
     cb_result (*jacobi)(void *ctx, double *r2, float *maxc, cb_error *err);
+    /* Device only (NULL on the CPU): copy f of a level to the host arrays
+     * (to_host) or u of the level from them, so that the tiny coarsest
+     * level is swept on the host instead of by a hundred kernel launches. */
+    cb_result (*sync_level)(void *ctx, int level, int to_host, cb_error *err);
 } cb_hm_ops;
 
 /* OpenCL side (harmonic_cl.c): uploads prob, returns a context for

@@ -456,7 +456,8 @@ cb_result cb_deform_cl(cb_cl_engine *e, const cb_weights *w,
  * functions contiguous), model points sampled trilinearly. */
 typedef enum cb_harmonic_solver {
     CB_SOLVER_MULTIGRID = 0, /* V-cycles, red-black Gauss-Seidel smoothing
-                                (CPU threads or OpenCL device) */
+                                (partly over-relaxed; CPU threads or OpenCL
+                                device) */
     CB_SOLVER_CG,            /* conjugate gradients (Jacobi-preconditioned:
                                 the 7-point diagonal is constant) */
     CB_SOLVER_JACOBI         /* plain Jacobi averaging, as in the thesis */
