@@ -162,6 +162,7 @@ int main(int argc, char **argv)
             double ref_rate = (double)nref * (double)cage.ntris / tref;
             for (int p = 0; p < 1 + has64; p++) {
                 e->kernel_s = 0;
+                e->host_pts = 0;
                 t0 = cb_cl_now();
                 if (cb_bind_cl(e, &cage, pts, npts, &o, (cb_precision)p, &w, &err) != CB_OK) {
                     fprintf(stderr, "bench_bind: %s\n", err.message);
@@ -172,18 +173,20 @@ int main(int argc, char **argv)
                 double rate = (double)npts * (double)cage.ntris / t;
                 double krate = e->kernel_s > 0 ? (double)npts * (double)cage.ntris / e->kernel_s : 0;
                 double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
+                char host[16];
+                snprintf(host, sizeof host, "%.1f%%", 100.0 * (double)e->host_pts / (double)npts);
                 printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%%\n",
                        p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, tref,
                        ref_rate * 1e-6, p ? "fp64" : "fp32", t, rate * 1e-6, rate / ref_rate,
-                       krate * 1e-6, mth ? "1%" : "0%", pk[p] > 0 ? 100 * fl / pk[p] : 0.0);
+                       krate * 1e-6, host, pk[p] > 0 ? 100 * fl / pk[p] : 0.0);
             }
         }
         cb_mesh_free(&cage);
     }
     printf("\n'kern Mp/s': the bind kernels alone (no staging, copies or host fallback).\n");
-    printf("'to host': points recomputed by the fp64 reference (Green's exterior points\n"
-           "and any point within 1e-5 (fp32) / 1e-8 (fp64) x diag of the cage); included\n"
-           "in 'dev s'. %% peak assumes %.0f (MVC) / %.0f (Green) flops per pair.\n",
+    printf("'to host': points the kernels flag for the host (the fp64 reference, or\n"
+           "Green's exterior extension); included in 'dev s'. %% peak assumes %.0f (MVC)\n"
+           "/ %.0f (Green) flops per pair.\n",
            FLOPS_MVC, FLOPS_GREEN);
     free(pts);
     cb_cl_engine_free(e);

@@ -5,9 +5,11 @@
  * |e_k| is computed once per vertex, and J, the log term C and
  * e_{k+1} . e_{k+2} once per edge (J changes sign with the edge's
  * direction), which leaves one atan2 per triangle and 1.5 log. Scratch rows
- * (VW values each): phi (nv, accumulated), psi (nt), flags (1), |e| (nv),
- * then 5 per edge slot. At the end each point's row
- * (phi then psi, ncols = nv + nt) is written row-major into out, with
+ * (VW values each): phi (nv, accumulated), flags (1), |e| (nv), then 5 per
+ * edge slot. Each point's row (phi then psi, ncols = nv + nt) is written
+ * row-major into out: psi_t, which has one triangle, as t is done (so the
+ * scratch does not grow with the faces; speed measured the same), phi at
+ * the end; with
  * flag[i] = 1 for a point the host recomputes in fp64 (within tol_d of a
  * vertex, with R_k - |d_k| < eps_e |d_k|: on or very near an edge, with
  * |Omega| > 2 pi (1 - eps_f): near a face, or a non-finite row) and 2 for a
@@ -64,13 +66,18 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                               CB_SCR REAL *scr, __global OUTT *out, __global int *flag)
 {
     size_t g = get_global_id(0);
-    CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + nt + 1 + 5 * (size_t)tm[8 * nt]);
-    CB_SCR REAL *fb = wb + ((size_t)nv + nt) * VW;
+    CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 5 * (size_t)tm[8 * nt]);
+    CB_SCR REAL *fb = wb + (size_t)nv * VW;
     CB_SCR REAL *lb = fb + VW, *eb = lb + (size_t)nv * VW;
     CB_SCR REALV *wv = (CB_SCR REALV *)wb, *lv = (CB_SCR REALV *)lb;
     const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
                 z = ((__global const REALV *)pz)[g];
     for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
+    const size_t ncols = (size_t)nv + nt, i0 = g * VW;
+    const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
+    __global OUTT *o = out + i0 * ncols;
+    __private OUTT row[VW];
+    CB_GOUTV all = (CB_GOUTV)0;
     MASKV bad = (MASKV)0;
     const REALV one = (REALV)1, zero = (REALV)0;
     const REAL inv4pi = (REAL)0.25 / CB_PI;
@@ -148,19 +155,18 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
             psi -= q[k] * (jx[k] * nx + jy[k] * ny + jz[k] * nz);
             wv[iv[k]] += (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a;
         }
-        wv[nv + t] = psi;
+        /* psi_t has this triangle alone: straight into the output rows. */
+        CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(psi);
+        all += c;
+        VSTOREV(c, 0, row);
+        for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + nv + t] = row[l];
     }
     /* Row by row of the scratch (contiguous), each into its column of the
      * VW output rows; the sums as vector adds. */
-    const size_t ncols = (size_t)nv + nt, i0 = g * VW;
-    const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
-    __global OUTT *o = out + i0 * ncols;
-    __private OUTT row[VW];
-    CB_GOUTV wn = (CB_GOUTV)0, all = (CB_GOUTV)0;
-    for (size_t v = 0; v < ncols; v++) {
+    CB_GOUTV wn = (CB_GOUTV)0;
+    for (size_t v = 0; v < nv; v++) {
         CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(wv[v]);
-        if (v < nv) wn += c;
-        else all += c;
+        wn += c;
         VSTOREV(c, 0, row);
         for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + v] = row[l];
     }

@@ -32,8 +32,9 @@
  * end each point's row is normalized and written row-major (OUTT, ncols = nv per point) into out,
  * with flag[i] = 1 for a point the host recomputes in fp64 with the
  * reference: within tol_d of a vertex, within eps_on of a triangle's plane
- * inside it (the surface), seeing a triangle as a sliver
- * (|det| < tau_flag d0 d1 d2, where this form cancels), or with a zero or
+ * inside it (the surface), near a triangle's plane
+ * (|det| < tau_flag |N| min_k d_k, where this form cancels), or with a
+ * zero or
  * non-finite sum. With raw != 0 the rows are the unnormalized weights
  * (interior-distance MVC rescales them per vertex, lib/imvc.c), flagged
  * the same way. tf[8 t] = { N (3), |N|, |g_0|, |g_1|, |g_2|, 0 }. */
@@ -146,7 +147,10 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
             bad |= on;
             skip |= on;
         }
-        if (tau_flag > (REAL)0) bad |= adet * (r[0] * r[1] * r[2]) < tau_flag;
+        /* Near the plane relative to the nearest vertex: this form's
+         * error there is about eps d / h (see pick_thresholds). */
+        if (tau_flag > (REAL)0)
+            bad |= adet * max(max(r[0], r[1]), r[2]) < tau_flag * f[3];
 
         REALV mx = q[0] * Xx[0] + q[1] * Xx[1] + q[2] * Xx[2];
         REALV my = q[0] * Xy[0] + q[1] * Xy[1] + q[2] * Xy[2];

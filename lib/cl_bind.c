@@ -46,11 +46,15 @@ static int pick_thresholds(cb_precision p, int green, double diag, double tol, d
         return 3;
     }
     t[1] = fmax(tol, band * diag);   /* near a triangle (in its plane, inside it) */
-    /* Slivers: fp64 hands |det| < 1e-6 d0 d1 d2 to the reference (it redoes
-     * them in long double; without this, 2.5e-10 differences were measured);
-     * fp32 keeps them (its error stays ~5e-7 x diag). None are dropped:
-     * dropping even at 1e-4 cost 3e-4 x diag. */
-    t[2] = p == CB_PREC_FP64 ? 1e-6 : 0.0;
+    /* Near a plane: m . X_k / det loses about eps d / h (h = |det| / |N| the
+     * plane distance, d = min_k d_k), so fp64 hands h < 1e-5 d to the
+     * reference (measured worst 4e-12 in tests/test_cl.c; 3e-11 at 1e-6,
+     * 2.5e-10 with no test). fp32 keeps them (its error stays ~5e-7 x
+     * diag). The earlier |det| < 1e-6 d0 d1 d2 was not scale-free: on the
+     * 2000-triangle bench cage it sent 7.4% of the points to the reference
+     * (0.9 s of 2.1); this sends 1.5%. lib/mvc.c's own long-double switch
+     * (h < 1e-3 d) would send 93%. */
+    t[2] = p == CB_PREC_FP64 ? 1e-5 : 0.0;
     return 3;
 }
 
@@ -355,7 +359,7 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
     /* Scratch rows per VW points (kernels/mvc.cl, green.cl); local memory
      * with one work-item per group where it fits (CPU devices), else a
      * global buffer of rows x chunk. */
-    const size_t srows = 2 * nv + 1 + (green ? nt + 5 * (size_t)ht[8 * nt] : 4 * (size_t)ht[8 * nt]);
+    const size_t srows = 2 * nv + 1 + (green ? 5 : 4) * (size_t)ht[8 * nt];
     const size_t sbytes = srows * cp->vw * rs;
     const int local_scr = !e->info.is_gpu && sbytes <= e->local_mem;
     size_t lsz_fixed = local_scr ? 1 : LOCAL_SIZE;
@@ -448,7 +452,13 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
                                    (char *)stage_pts + 2 * mm * rs, 0, NULL, NULL));
         /* The kernel writes the chunk's rows in place: out->w itself on a
          * device with doubles (zero-copy on CPU devices), else a float
-         * staging area converted below. */
+         * staging area converted below. On a CPU device the kernel's time
+         * then includes the first-touch faults of out->w's fresh pages
+         * (~1.8 GB/s per core measured; 2.4 GB for Green, 2000 faces, 100k
+         * points, as long as the arithmetic, and slower still when the
+         * VM's host must back the pages). Tried, no gain: MADV_HUGEPAGE
+         * (faults wait for compaction) and prefaulting the next chunk with
+         * MADV_POPULATE_WRITE while the kernel runs. */
         double *dst = out->w + done * ncols;
         dout = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR, cnt * ncols * os,
                               out64 ? (void *)dst : host_out, &st);
@@ -503,6 +513,7 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
             goto cleanup;
         }
     }
+    e->host_pts += nflag + nout;
     for (size_t i = 0; i < nout; i++)
         green_extend(cage, normals, pts + 3 * outside[i], tol, out->w + outside[i] * ncols);
     if (raw_flag) {

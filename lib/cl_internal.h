@@ -69,11 +69,13 @@ struct cb_cl_engine {
     cl_ulong local_mem;      /* CL_DEVICE_LOCAL_MEM_SIZE */
     /* Tuning hooks for benches (bench/bench_bind.c): extra build options
      * per precision (set before the program is built) and the seconds spent
-     * in bind kernels alone, accumulated by cb_bind_cl. */
+     * in bind kernels alone and the points handed to the host (fp64
+     * reference or Green's exterior extension), accumulated by cb_bind_cl. */
     char extra_opts[2][256];
     unsigned vw_override[2]; /* 0: the default vector width */
     unsigned lsz_override;   /* 0: the default bind work-group size */
     double kernel_s;
+    size_t host_pts;
 };
 
 /* Builds (or loads from cache) the program of precision p. */
