@@ -324,6 +324,11 @@ int cmd_bind(int argc, char **argv)
             meta.cage_report = &rep;
             cb_sidecar_path(out, side, sizeof side);
             r = cb_sidecar_write(side, &meta, &err);
+            /* The weights were written, their sidecar not: deform refuses
+             * weights without a matching sidecar, and an older sidecar
+             * would describe other weights. Leave no such pair behind. */
+            if (r)
+                remove(out);
         }
         if (r) {
             rc = cli_report_error(&err, r);

@@ -311,9 +311,19 @@ static int remote_bind(const char *server, int argc, char **argv)
         snprintf(job_path, sizeof job_path, "%s", strstr(r.location, "/v1/jobs/"));
     else if (jid)
         snprintf(job_path, sizeof job_path, "/v1/jobs/%s", jid);
-    resp_free(&r);
     char binding[128] = "";
-    for (;;) {
+    if (r.status == 303) {
+        /* The binding exists already: {"binding": ID, "job": ...} and
+         * Location: /v1/bindings/ID; there is no job to wait for. */
+        const char *bid = job ? json_string_value(json_object_get(job, "binding")) : NULL;
+        const char *loc = strstr(r.location, "/v1/bindings/");
+        if (!bid && loc)
+            bid = loc + strlen("/v1/bindings/");
+        if (bid)
+            snprintf(binding, sizeof binding, "%s", bid);
+    }
+    resp_free(&r);
+    while (!binding[0]) {
         const char *state = job ? json_string_value(json_object_get(job, "state")) : NULL;
         const char *bid = job ? json_string_value(json_object_get(job, "binding")) : NULL;
         if (!state && job && json_object_get(job, "quality")) state = "succeeded"; /* a binding */

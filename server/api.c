@@ -261,8 +261,8 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
         json_decref(report);
     char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
     json_decref(o);
-    if (!s || cbd_store_commit_blob(store, rq->body_path, rq->body_id, rq->body_size) ||
-        cbd_store_object_put(store, table, rq->body_id, ctype, s)) {
+    if (!s || cbd_store_commit_object(store, table, rq->body_path, rq->body_id, rq->body_size,
+                                      ctype, s)) {
         free(s);
         cbd_reply_problem(rp, rq, 500, "store-failed", "cannot store the %s", kind);
         goto cleanup;
@@ -772,6 +772,9 @@ cleanup:
 
 static int get_binding(cbd_request *rq, cbd_reply *rp, cbd_binding_row *b)
 {
+    /* Callers free *b whatever the outcome, also when the id is refused
+     * before the store (which would have cleared it) is asked. */
+    memset(b, 0, sizeof *b);
     int r = valid_id(rq->params[0]) ? cbd_store_binding_get(cbd_server_store(rq->srv),
                                                             rq->params[0], b) : 0;
     if (r != 1)
@@ -1116,6 +1119,13 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     memset(&err, 0, sizeof err);
     if (get_binding(rq, rp, &b))
         goto cleanup;
+    /* Checked before any work, like GET .../weights: an unknown dtype is
+     * the client's mistake, not a request for f64. */
+    const char *dq = cbd_query(rq, "dtype");
+    if (dq && strcmp(dq, "f32") != 0 && strcmp(dq, "f64") != 0) {
+        cbd_reply_problem(rp, rq, 400, "bad-parameter", "dtype=%s: expected f32 or f64", dq);
+        goto cleanup;
+    }
     meta = json_loads(b.meta, 0, NULL);
     cb_method method = cb_method_from_name(json_string_value(json_object_get(meta, "method")));
     size_t C = (size_t)b.nphi, N = (size_t)b.npoints;
@@ -1225,7 +1235,6 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     /* An f64 .npy answer is the header followed by the deformed points
      * themselves: deform straight into the reply buffer (the npy header
      * length is a multiple of 64, so the doubles stay aligned). */
-    const char *dq = cbd_query(rq, "dtype");
     cb_dtype dt = dq && strcmp(dq, "f32") == 0 ? CB_DTYPE_F32 : CB_DTYPE_F64;
     size_t shape[3] = {nframes, N, 3}, count = nframes * N * 3, hlen = 0;
     char hdr[256], *npybuf = NULL;

@@ -112,6 +112,12 @@ int cbd_store_temp(const cbd_store *s, char *path, size_t cap);
  * blob already exists) and records the size. 0 on success. */
 int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id,
                           long long size);
+/* commit_blob and the object row of table in one step under the store lock:
+ * a concurrent delete of the same content sees both or neither, so no row
+ * ever outlives its blob. 0 on success. */
+int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_path,
+                            const char *id, long long size, const char *ctype,
+                            const char *summary);
 long long cbd_store_bytes(cbd_store *s);
 
 /* table is "meshes" or "cages" (never user input). summary is JSON text.
@@ -136,6 +142,10 @@ typedef struct cbd_binding_row {
 
 int cbd_store_binding_get(cbd_store *s, const char *id, cbd_binding_row *out);
 int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *row);
+/* The weights blob (temp file tmp_path, named row->weights) and the row in
+ * one step under the store lock, like cbd_store_commit_object. */
+int cbd_store_commit_binding(cbd_store *s, const char *tmp_path, long long size,
+                             const cbd_binding_row *row);
 /* 0 deleted (with its weights blob), 1 absent, -1 error. */
 int cbd_store_binding_delete(cbd_store *s, const char *id);
 void cbd_binding_row_free(cbd_binding_row *r);

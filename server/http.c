@@ -100,16 +100,67 @@ void cbd_reply_body(cbd_reply *rp, int status, const char *ctype, char *body, si
     rp->len = len;
 }
 
+/* Length of the valid UTF-8 sequence at p (1..4), or 0 when it is not one
+ * (stray continuation, overlong form, surrogate, above U+10FFFF, cut off). */
+static size_t utf8_seq(const unsigned char *p)
+{
+    unsigned char c = p[0];
+    if (c < 0x80)
+        return 1;
+    size_t n = c >= 0xC2 && c <= 0xDF ? 2 : c >= 0xE0 && c <= 0xEF ? 3 : c >= 0xF0 && c <= 0xF4 ? 4 : 0;
+    if (n == 0)
+        return 0;
+    unsigned char lo = 0x80, hi = 0xBF;
+    if (c == 0xE0) lo = 0xA0;
+    if (c == 0xED) hi = 0x9F;
+    if (c == 0xF0) lo = 0x90;
+    if (c == 0xF4) hi = 0x8F;
+    if (p[1] < lo || p[1] > hi)
+        return 0;
+    for (size_t i = 2; i < n; i++)
+        if (p[i] < 0x80 || p[i] > 0xBF)
+            return 0;
+    return n;
+}
+
+/* A copy of s with every byte that is not part of valid UTF-8 replaced by
+ * '?': paths and query values are client bytes (%FF decodes to 0xFF), a
+ * detail may be cut inside a character, and jansson refuses invalid UTF-8,
+ * which would leave the problem without a body. */
+static char *utf8_copy(const char *s)
+{
+    char *out = strdup(s ? s : "");
+    if (!out)
+        return NULL;
+    unsigned char *p = (unsigned char *)out;
+    while (*p) {
+        size_t n = utf8_seq(p);
+        if (n == 0) {
+            *p++ = '?';
+            continue;
+        }
+        p += n;
+    }
+    return out;
+}
+
 char *cbd_problem_text(int status, const char *slug, const char *detail, const char *instance)
 {
     char type[128];
+    char *s = NULL, *d = utf8_copy(detail), *in = utf8_copy(instance);
+    json_t *o = NULL;
+    if (!d || !in)
+        goto cleanup;
     snprintf(type, sizeof type, "urn:cagebind:problem:%s", slug);
     const char *title = MHD_get_reason_phrase_for((unsigned)status);
-    json_t *o = json_pack("{s:s, s:s, s:i, s:s, s:s}", "type", type, "title",
-                          title && *title ? title : "Error", "status", status, "detail",
-                          detail ? detail : "", "instance", instance ? instance : "");
-    char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
+    o = json_pack("{s:s, s:s, s:i, s:s, s:s}", "type", type, "title",
+                  title && *title ? title : "Error", "status", status, "detail", d,
+                  "instance", in);
+    s = o ? json_dumps(o, JSON_COMPACT) : NULL;
+cleanup:
     json_decref(o);
+    free(d);
+    free(in);
     return s;
 }
 

@@ -139,17 +139,21 @@ static void set_error(cbd_job_row *row, int status, const char *slug, const cb_e
 }
 
 /* Writes the weights as a little-endian f64 .npy blob, hashing on the way. */
+/* Writes the weights to a temp file (path into tmp) and names them; the
+ * caller commits them together with the binding row. */
 static int write_weights(cbd_store *store, const cb_weights *w, char id[72], long long *size,
-                         long long *data_offset)
+                         long long *data_offset, char tmp[1200])
 {
-    char tmp[1200], hdr[256];
+    char hdr[256];
     size_t hlen = 0;
     size_t shape[2] = {w->npoints, w->ncols};
     int rc = -1;
     unsigned char md[32];
     unsigned mdlen = 0;
     EVP_MD_CTX *ctx = EVP_MD_CTX_new();
-    int fd = cbd_store_temp(store, tmp, sizeof tmp);
+    int fd = cbd_store_temp(store, tmp, 1200);
+    if (fd < 0)
+        tmp[0] = 0;
     FILE *f = fd >= 0 ? fdopen(fd, "wb") : NULL;
     if (!ctx || !f || EVP_DigestInit_ex(ctx, EVP_sha256(), NULL) != 1)
         goto cleanup;
@@ -161,8 +165,9 @@ static int write_weights(cbd_store *store, const cb_weights *w, char id[72], lon
     EVP_DigestUpdate(ctx, hdr, hlen);
     EVP_DigestUpdate(ctx, w->w, nbytes);
     EVP_DigestFinal_ex(ctx, md, &mdlen);
-    if (fclose(f)) {
+    if (fclose(f)) { /* the descriptor is closed either way */
         f = NULL;
+        fd = -1;
         goto cleanup;
     }
     f = NULL;
@@ -172,14 +177,16 @@ static int write_weights(cbd_store *store, const cb_weights *w, char id[72], lon
         n += snprintf(id + n, (size_t)(72 - n), "%02x", md[i]);
     *size = (long long)(hlen + nbytes);
     *data_offset = (long long)hlen;
-    rc = cbd_store_commit_blob(store, tmp, id, *size);
+    rc = 0;
 cleanup:
     if (f)
         fclose(f);
     else if (fd >= 0)
         close(fd);
-    if (rc)
+    if (rc && tmp[0])
         unlink(tmp);
+    if (rc)
+        tmp[0] = 0;
     EVP_MD_CTX_free(ctx);
     return rc;
 }
@@ -274,6 +281,7 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
     cb_error err;
     cb_quality q;
     char *qjson = NULL;
+    char wtmp[1200] = ""; /* weights written, not yet committed */
     json_t *params = NULL, *meta = NULL, *report = NULL;
     memset(&mesh, 0, sizeof mesh);
     memset(&cage, 0, sizeof cage);
@@ -378,7 +386,7 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
     cbd_binding_row b;
     memset(&b, 0, sizeof b);
     long long size = 0;
-    if (write_weights(store, &w, b.weights, &size, &b.data_offset)) {
+    if (write_weights(store, &w, b.weights, &size, &b.data_offset, wtmp)) {
         memset(&err, 0, sizeof err);
         snprintf(err.message, sizeof err.message, "cannot write the weights blob");
         set_error(&row, 500, "store-failed", &err, "storing");
@@ -413,7 +421,9 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
         json_object_set_new(json_object_get(meta, "weights"), "href", json_string(href));
         b.meta = json_dumps(meta, JSON_COMPACT);
     }
-    if (!b.meta || cbd_store_binding_put(store, &b)) {
+    /* Blob and row in one step: a concurrent delete of another binding
+     * with byte-identical weights cannot unlink the blob in between. */
+    if (!b.meta || cbd_store_commit_binding(store, wtmp, size, &b)) {
         free(b.meta);
         memset(&err, 0, sizeof err);
         snprintf(err.message, sizeof err.message, "cannot record the binding");
@@ -421,6 +431,7 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
         goto failed;
     }
     free(b.meta);
+    wtmp[0] = 0; /* renamed into the store (or dropped as a duplicate) */
     snprintf(row.state, sizeof row.state, "succeeded");
     snprintf(row.stage, sizeof row.stage, "done");
     row.done = row.total = (long long)mesh.nverts;
@@ -437,6 +448,8 @@ failed:
 cleanup:
     if (jobs->on_done && strcmp(row.state, "queued") != 0)
         jobs->on_done(jobs->on_done_user, row.state, cbd_mono() - t0);
+    if (wtmp[0])
+        unlink(wtmp); /* gone already when committed */
     json_decref(meta);
     json_decref(report);
     json_decref(params);

@@ -189,32 +189,36 @@ static int exec_done(cbd_store *s, sqlite3_stmt *st)
     return 0;
 }
 
-int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, long long size)
+static int is_object_table(const char *t)
 {
-    char path[1200], dir[1200];
-    cbd_store_blob_path(s, id, path, sizeof path);
-    int fd = open(tmp_path, O_RDONLY);
-    if (fd < 0 || fsync(fd)) {
-        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
-        if (fd >= 0)
-            close(fd);
+    return strcmp(t, "meshes") == 0 || strcmp(t, "cages") == 0;
+}
+
+static int fsync_path(const char *path, int flags)
+{
+    int fd = open(path, flags);
+    if (fd < 0)
         return -1;
-    }
+    int rc = fsync(fd);
     close(fd);
+    return rc;
+}
+
+/* Moves the temp file to the blob of id (or drops it when the blob is
+ * already there) and records the size. Caller holds the lock, so that a
+ * delete (which checks references and unlinks under the lock) cannot slip
+ * in between "the blob exists" and the rows that refer to it. */
+static int commit_locked(cbd_store *s, const char *tmp_path, const char *id, long long size)
+{
+    char path[1200];
     struct stat sb;
+    cbd_store_blob_path(s, id, path, sizeof path);
     if (stat(path, &sb) == 0) {
         unlink(tmp_path); /* same content already there */
     } else if (rename(tmp_path, path)) {
         cbd_log(CBD_LOG_ERROR, "msg=\"rename\" path=%s error=\"%s\"", path, strerror(errno));
         return -1;
     }
-    snprintf(dir, sizeof dir, "%s/blobs/sha256", s->dir);
-    int dfd = open(dir, O_RDONLY | O_DIRECTORY);
-    if (dfd >= 0) {
-        fsync(dfd);
-        close(dfd);
-    }
-    lock(s);
     int rc = -1;
     sqlite3_stmt *st = prep(s, "INSERT OR IGNORE INTO blobs(id, size) VALUES(?, ?)");
     if (st) {
@@ -223,7 +227,66 @@ int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, lo
         rc = exec_done(s, st);
         sqlite3_finalize(st);
     }
+    return rc;
+}
+
+static int object_put_locked(cbd_store *s, const char *table, const char *id,
+                             const char *ctype, const char *summary)
+{
+    char sql[160];
+    snprintf(sql, sizeof sql,
+             "INSERT OR IGNORE INTO %s(id, ctype, summary, created) VALUES(?, ?, ?, ?)", table);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, sql);
+    if (st) {
+        bind_text(st, 1, id);
+        bind_text(st, 2, ctype);
+        bind_text(st, 3, summary);
+        sqlite3_bind_double(st, 4, cbd_now());
+        rc = exec_done(s, st);
+        sqlite3_finalize(st);
+    }
+    return rc;
+}
+
+static void fsync_blob_dir(const cbd_store *s)
+{
+    char dir[1200];
+    snprintf(dir, sizeof dir, "%s/blobs/sha256", s->dir);
+    fsync_path(dir, O_RDONLY | O_DIRECTORY);
+}
+
+int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, long long size)
+{
+    if (fsync_path(tmp_path, O_RDONLY)) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
+        return -1;
+    }
+    lock(s);
+    int rc = commit_locked(s, tmp_path, id, size);
     unlock(s);
+    if (rc == 0)
+        fsync_blob_dir(s);
+    return rc;
+}
+
+int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_path,
+                            const char *id, long long size, const char *ctype,
+                            const char *summary)
+{
+    if (!is_object_table(table))
+        return -1;
+    if (fsync_path(tmp_path, O_RDONLY)) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
+        return -1;
+    }
+    lock(s);
+    int rc = commit_locked(s, tmp_path, id, size);
+    if (rc == 0)
+        rc = object_put_locked(s, table, id, ctype, summary);
+    unlock(s);
+    if (rc == 0)
+        fsync_blob_dir(s);
     return rc;
 }
 
@@ -237,11 +300,6 @@ long long cbd_store_bytes(cbd_store *s)
     sqlite3_finalize(st);
     unlock(s);
     return total;
-}
-
-static int is_object_table(const char *t)
-{
-    return strcmp(t, "meshes") == 0 || strcmp(t, "cages") == 0;
 }
 
 int cbd_store_object_get(cbd_store *s, const char *table, const char *id,
@@ -273,22 +331,10 @@ int cbd_store_object_get(cbd_store *s, const char *table, const char *id,
 int cbd_store_object_put(cbd_store *s, const char *table, const char *id,
                          const char *ctype, const char *summary)
 {
-    char sql[160];
     if (!is_object_table(table))
         return -1;
-    snprintf(sql, sizeof sql,
-             "INSERT OR IGNORE INTO %s(id, ctype, summary, created) VALUES(?, ?, ?, ?)", table);
     lock(s);
-    int rc = -1;
-    sqlite3_stmt *st = prep(s, sql);
-    if (st) {
-        bind_text(st, 1, id);
-        bind_text(st, 2, ctype);
-        bind_text(st, 3, summary);
-        sqlite3_bind_double(st, 4, cbd_now());
-        rc = exec_done(s, st);
-        sqlite3_finalize(st);
-    }
+    int rc = object_put_locked(s, table, id, ctype, summary);
     unlock(s);
     return rc;
 }
@@ -426,9 +472,8 @@ int cbd_store_binding_get(cbd_store *s, const char *id, cbd_binding_row *out)
     return rc;
 }
 
-int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *b)
+static int binding_put_locked(cbd_store *s, const cbd_binding_row *b)
 {
-    lock(s);
     int rc = -1;
     sqlite3_stmt *st = prep(s, "INSERT OR REPLACE INTO bindings(id, mesh, cage, weights, npoints,"
                                " ncols, nphi, npsi, data_offset, meta, created)"
@@ -448,7 +493,31 @@ int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *b)
         rc = exec_done(s, st);
         sqlite3_finalize(st);
     }
+    return rc;
+}
+
+int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *b)
+{
+    lock(s);
+    int rc = binding_put_locked(s, b);
     unlock(s);
+    return rc;
+}
+
+int cbd_store_commit_binding(cbd_store *s, const char *tmp_path, long long size,
+                             const cbd_binding_row *b)
+{
+    if (fsync_path(tmp_path, O_RDONLY)) {
+        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
+        return -1;
+    }
+    lock(s);
+    int rc = commit_locked(s, tmp_path, b->weights, size);
+    if (rc == 0)
+        rc = binding_put_locked(s, b);
+    unlock(s);
+    if (rc == 0)
+        fsync_blob_dir(s);
     return rc;
 }
 

@@ -166,6 +166,31 @@ check "the deformed OBJ keeps the model's 7 vertices" test "$(grep -c '^v ' "$T/
 check "a deformed cage with the wrong vertex count is exit 2" test "$rc" -eq 2
 check "and the message names both counts" grep -q "7 vertices.*8" "$T/err"
 
+# --- error paths name the file and leave no unusable output behind.
+mkdir -p "$T/side/w.json"   # the sidecar path is a directory: it cannot be written
+"$CB" bind "$T/model.obj" "$T/cage.obj" -o "$T/side/w.npy" -q 2>"$T/err"; rc=$?
+check "a sidecar that cannot be written fails the bind" test "$rc" -ne 0
+check "and the message names the sidecar" grep -q "side/w.json" "$T/err"
+check "and the weights without their sidecar are removed" test ! -e "$T/side/w.npy"
+"$CB" bind "$T/model.obj" "$T/cage.obj" -o "$T/no/such/dir/w.npy" -q 2>"$T/err"; rc=$?
+check "bind -o into a missing directory is exit 2" test "$rc" -eq 2
+check "and the message names the output" grep -q "no/such/dir/w.npy" "$T/err"
+"$CB" deform "$T/model.obj" "$T/mvc.npy" "$T/moved.obj" -o "$T/no/such/dir/o.obj" 2>"$T/err"; rc=$?
+check "deform -o into a missing directory is exit 2 naming the file" \
+    test "$rc" -eq 2 -a -n "$(grep "no/such/dir/o.obj" "$T/err")"
+cp "$T/mvc.npy" "$T/lonely.npy"
+"$CB" deform "$T/model.obj" "$T/lonely.npy" "$T/moved.obj" -o "$T/o.obj" 2>"$T/err"; rc=$?
+check "weights without a sidecar are exit 2 naming the sidecar" \
+    test "$rc" -eq 2 -a -n "$(grep "lonely.json" "$T/err")"
+if [ -n "$PY" ]; then
+    "$PY" -c "import numpy as np; np.save('$T/cage_bad.npy', np.zeros((2, 5, 3)))"
+    "$CB" deform "$T/model.obj" "$T/mvc.npy" "$T/cage_bad.npy" -o "$T/o.npy" 2>"$T/err"; rc=$?
+    check "a deformed cage .npy of the wrong shape is exit 2 naming the file" \
+        test "$rc" -eq 2 -a -n "$(grep "cage_bad.npy" "$T/err")"
+else
+    echo "# skip (no numpy): a deformed cage .npy of the wrong shape is exit 2"
+fi
+
 # --- measure: a mesh scaled by 2 has 4x the area and 8x the volume.
 awk '/^v /{printf "v %.17g %.17g %.17g\n", 2*$2, 2*$3, 2*$4; next} {print}' "$T/model.obj" >"$T/big.obj"
 "$CB" measure "$T/model.obj" "$T/big.obj" --json >"$T/m.json"; rc=$?

@@ -74,6 +74,15 @@ assert abs(m['area_ratio'] - 1) < 1e-9 and abs(m['volume_ratio'] - 1) < 1e-9, m
 done
 "$CB" --server "$URL" bind "$T/m.obj" "$T/cage.obj" --method mvc -q
 check "binding the same inputs again succeeds (existing binding)" test $? -eq 0
+# Exactly the inputs of the first mvc binding: the server answers 303 with
+# the existing binding, and there is no job to follow.
+"$CB" --server "$URL" bind "$T/m.obj" "$T/cage.obj" --method mvc --precision fp64 --dtype f64 \
+    -o "$T/again.npy" --json >"$T/again.out" 2>"$T/err"
+check "binding inputs whose binding exists (303) succeeds" test $? -eq 0
+idof() { sed -n 's/^  "id": "\(sha256:[0-9a-f]*\)",*$/\1/p' "$1" | head -n 1; }
+first=$(idof "$T/r_mvc.out"); again=$(idof "$T/again.out")
+check "and names the existing binding" test -n "$again" -a "$again" = "$first"
+check "and downloads the same weights" cmp -s "$T/again.npy" "$T/r_mvc.npy"
 "$CB" --server "$URL" jobs >"$T/jobs.json"
 check "remote jobs lists the jobs" grep -q '"state": "succeeded"' "$T/jobs.json"
 "$CB" --server "$URL" devices >"$T/dev.json"

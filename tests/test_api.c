@@ -6,6 +6,7 @@
 #include <cmocka.h>
 
 #include <curl/curl.h>
+#include <dirent.h>
 #include <jansson.h>
 #include <math.h>
 #include <pthread.h>
@@ -1720,6 +1721,311 @@ static void the_daemon_listens_on_an_ipv6_address_in_brackets(void **state)
     rm_rf(s.dir);
 }
 
+/* -------------------------------------------------------- review: inputs */
+
+static void a_deform_with_an_unknown_dtype_is_400_before_any_work(void **state)
+{
+    (void)state;
+    char loc[256], path[512], hv[64];
+    assert_int_equal(post_binding(g_mesh, g_cage, "mvc", "fp64", "{}", NULL, loc), 303);
+    size_t clen;
+    char *ctext = obj_text(&g_cage_mesh, &clen);
+    snprintf(path, sizeof path, "%s/deform?format=npy&dtype=f16", loc);
+    resp r = http("POST", path, ctext, clen, "Content-Type: model/obj", NULL);
+    json_t *o = assert_problem(&r, 400, "bad-parameter");
+    assert_string_equal(detail_of(o), "dtype=f16: expected f32 or f64");
+    /* Refused before the weights were looked up. */
+    assert_null(header(&r, "X-Weights-Cache", hv, sizeof hv));
+    json_decref(o);
+    resp_free(&r);
+    snprintf(path, sizeof path, "%s/deform?format=npy&dtype=f32", loc);
+    r = http("POST", path, ctext, clen, "Content-Type: model/obj", NULL);
+    assert_int_equal(r.status, 200);
+    char shape[64];
+    snprintf(shape, sizeof shape, "(%zu, 3)", g_mesh_mesh.nverts);
+    size_t off = npy_check(r.body, r.len, "<f4", shape);
+    assert_int_equal(r.len, off + g_mesh_mesh.nverts * 3 * 4);
+    resp_free(&r);
+    free(ctext);
+}
+
+static void problems_keep_their_json_body_when_the_url_is_not_utf8(void **state)
+{
+    (void)state;
+    /* %FF decodes to a byte that is not UTF-8; the problem used to have an
+     * empty body because jansson refused the detail. */
+    resp r = http("GET", "/v1/jobs/%FF%C3", NULL, 0, NULL, NULL);
+    json_t *o = assert_problem(&r, 404, "not-found");
+    assert_string_equal(detail_of(o), "no job with id ??");
+    assert_string_equal(json_string_value(json_object_get(o, "instance")), "/v1/jobs/??");
+    json_decref(o);
+    resp_free(&r);
+    r = http("GET", "/v1/jobs?after=%E2%82%AC%ED%A0%80", NULL, 0, NULL, NULL);
+    o = assert_problem(&r, 400, "bad-parameter");
+    assert_string_equal(detail_of(o), "after=\xe2\x82\xac???: no such job");
+    json_decref(o);
+    resp_free(&r);
+    /* A detail cut inside a character (the 1500-byte buffer) stays JSON. */
+    char *t = cbd_problem_text(404, "not-found", "x\xe2\x82", "/a\xff\xf0\x9f\x98\x80");
+    assert_non_null(t);
+    o = json_loads(t, 0, NULL);
+    assert_non_null(o);
+    assert_string_equal(detail_of(o), "x??");
+    assert_string_equal(json_string_value(json_object_get(o, "instance")), "/a?\xf0\x9f\x98\x80");
+    json_decref(o);
+    free(t);
+}
+
+/* Entries of DIR whose name starts with "up-" (upload temp files). */
+static int count_upload_temps(const char *dir)
+{
+    char path[400];
+    snprintf(path, sizeof path, "%s/tmp", dir);
+    DIR *d = opendir(path);
+    if (!d)
+        return -1;
+    int n = 0;
+    struct dirent *e;
+    while ((e = readdir(d)))
+        n += strncmp(e->d_name, "up-", 3) == 0;
+    closedir(d);
+    return n;
+}
+
+static void an_aborted_upload_leaves_no_temp_file_and_no_object(void **state)
+{
+    (void)state;
+    int port = atoi(strrchr(g_base, ':') + 1);
+    const char *kinds[2] = {"meshes", "cages"};
+    for (int k = 0; k < 2; k++) {
+        int fd = socket(AF_INET, SOCK_STREAM, 0);
+        assert_true(fd >= 0);
+        struct sockaddr_in sa;
+        memset(&sa, 0, sizeof sa);
+        sa.sin_family = AF_INET;
+        sa.sin_port = htons((uint16_t)port);
+        sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+        assert_int_equal(connect(fd, (struct sockaddr *)&sa, sizeof sa), 0);
+        char req[512];
+        /* k = 0: Content-Length larger than what is sent; k = 1: chunked,
+         * cut off inside a chunk. */
+        int n = k == 0 ? snprintf(req, sizeof req, "POST /v1/%s HTTP/1.1\r\nHost: x\r\n"
+                                  "Content-Type: model/obj\r\nContent-Length: 100000\r\n\r\n"
+                                  "v 0 0 0\nv 1 0 0\n", kinds[k])
+                       : snprintf(req, sizeof req, "POST /v1/%s HTTP/1.1\r\nHost: x\r\n"
+                                  "Transfer-Encoding: chunked\r\n\r\n400\r\nv 0 0 0\n", kinds[k]);
+        assert_int_equal(send(fd, req, (size_t)n, 0), n);
+        /* The body has reached the temp file before the client goes away. */
+        int seen = 0;
+        for (int i = 0; i < 500 && !seen; i++) {
+            seen = count_upload_temps(g_main.dir) > 0;
+            if (!seen)
+                usleep(2000);
+        }
+        assert_true(seen);
+        close(fd);
+        int left = 1;
+        for (int i = 0; i < 500 && left; i++) {
+            left = count_upload_temps(g_main.dir);
+            if (left)
+                usleep(10000);
+        }
+        assert_int_equal(left, 0);
+    }
+    /* The daemon still answers and stored nothing for either upload. */
+    resp r = http("GET", "/v1/jobs?limit=1", NULL, 0, NULL, NULL);
+    assert_int_equal(r.status, 200);
+    resp_free(&r);
+    char id[80], path[200];
+    cb_sha256_hex("v 0 0 0\nv 1 0 0\n", 16, id);
+    snprintf(path, sizeof path, "/v1/meshes/%s", id);
+    r = http("HEAD", path, NULL, 0, NULL, NULL);
+    assert_int_equal(r.status, 404);
+    resp_free(&r);
+}
+
+static void ids_that_are_not_content_hashes_never_reach_the_filesystem(void **state)
+{
+    (void)state;
+    /* A file the traversal ids would name if they were joined to the blob
+     * directory: it must survive, and none of them may find it. */
+    char victim[400];
+    snprintf(victim, sizeof victim, "%s/victim", g_main.dir);
+    FILE *f = fopen(victim, "w");
+    assert_non_null(f);
+    fputs("keep", f);
+    fclose(f);
+    const char *ids[] = {"sha256:..%2F..%2F..%2Fvictim", "..%2F..%2F..%2Fvictim",
+                         "sha256:%2E%2E", "sha256:ABCDEF",
+                         "sha256:000000000000000000000000000000000000000000000000000000000000000g"};
+    const char *pre[] = {"/v1/meshes/", "/v1/cages/", "/v1/bindings/", "/v1/bindings/"};
+    const char *post[] = {"?download=1", "?download=1", "/weights", ""};
+    char path[400];
+    for (size_t i = 0; i < sizeof ids / sizeof ids[0]; i++) {
+        for (size_t k = 0; k < 4; k++) {
+            snprintf(path, sizeof path, "%s%s%s", pre[k], ids[i], post[k]);
+            resp r = http("GET", path, NULL, 0, NULL, NULL);
+            assert_int_equal(r.status, 404);
+            assert_null(strstr(r.body, "keep"));
+            resp_free(&r);
+        }
+        snprintf(path, sizeof path, "/v1/bindings/%s/deform", ids[i]);
+        resp r = http("POST", path, "x", 1, NULL, NULL);
+        json_decref(assert_problem(&r, 404, "not-found"));
+        resp_free(&r);
+        snprintf(path, sizeof path, "/v1/meshes/%s", ids[i]);
+        r = http("DELETE", path, NULL, 0, NULL, NULL);
+        assert_int_equal(r.status, 404);
+        resp_free(&r);
+    }
+    struct stat sb;
+    assert_int_equal(stat(victim, &sb), 0);
+    assert_int_equal(sb.st_size, 4);
+    unlink(victim);
+}
+
+/* An upload racing a delete of the same content: the delete checks for the
+ * object's row and unlinks the blob; an upload that found the blob already
+ * present and inserted its row afterwards used to leave a row whose blob
+ * was gone (GET answered 200, ?download=1 answered 500). */
+typedef struct race_ctx {
+    cbd_store *store;
+    pthread_barrier_t *bar;
+    const char *id;
+    int put;
+    int rc;
+} race_ctx;
+
+static void race_upload(race_ctx *c)
+{
+    char tmp[1200];
+    int fd = cbd_store_temp(c->store, tmp, sizeof tmp);
+    c->rc = fd < 0 || write(fd, "abc", 3) != 3;
+    if (fd >= 0)
+        close(fd);
+    if (c->bar) /* racing: meet the delete right at the commit */
+        pthread_barrier_wait(c->bar);
+    if (!c->rc)
+        c->rc = cbd_store_commit_object(c->store, "meshes", tmp, c->id, 3, "model/obj", "{}");
+}
+
+/* The weights blob "abc" committed with binding row id (put == 2). */
+static void race_bind(race_ctx *c, const char *binding)
+{
+    char tmp[1200];
+    cbd_binding_row b;
+    memset(&b, 0, sizeof b);
+    snprintf(b.id, sizeof b.id, "%s", binding);
+    snprintf(b.mesh, sizeof b.mesh, "m");
+    snprintf(b.cage, sizeof b.cage, "c");
+    snprintf(b.weights, sizeof b.weights, "%s", c->id);
+    b.meta = (char *)"{}";
+    int fd = cbd_store_temp(c->store, tmp, sizeof tmp);
+    c->rc = fd < 0 || write(fd, "abc", 3) != 3;
+    if (fd >= 0)
+        close(fd);
+    if (c->bar)
+        pthread_barrier_wait(c->bar);
+    if (!c->rc)
+        c->rc = cbd_store_commit_binding(c->store, tmp, 3, &b);
+}
+
+static void *race_main(void *p)
+{
+    race_ctx *c = p;
+    if (!c->put)
+        pthread_barrier_wait(c->bar);
+    if (c->put == 2) {
+        race_bind(c, "sha256:b");
+    } else if (c->put == 3) {
+        pthread_barrier_wait(c->bar);
+        c->rc = cbd_store_binding_delete(c->store, "sha256:a") == 0 ? 0 : 1;
+    } else if (c->put) {
+        race_upload(c);
+    } else {
+        char by[72];
+        c->rc = cbd_store_object_delete(c->store, "meshes", c->id, by) == 0 ? 0 : 1;
+    }
+    return NULL;
+}
+
+static void an_upload_racing_a_delete_never_leaves_a_row_without_its_blob(void **state)
+{
+    (void)state;
+    char dir[] = "/tmp/cagebind-race-XXXXXX", msg[256], path[1200];
+    assert_non_null(mkdtemp(dir));
+    cbd_store *store = NULL;
+    assert_int_equal(cbd_store_open(dir, &store, msg, sizeof msg), 0);
+    const char *id = "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+    cbd_store_blob_path(store, id, path, sizeof path);
+    pthread_barrier_t bar;
+    pthread_barrier_init(&bar, NULL, 2);
+    int orphans = 0;
+    for (int round = 0; round < 1500; round++) {
+        race_ctx pre = {store, NULL, id, 1, 0};
+        race_upload(&pre); /* present before the race */
+        assert_int_equal(pre.rc, 0);
+        race_ctx up = {store, &bar, id, 1, 0}, del = {store, &bar, id, 0, 0};
+        pthread_t a, b;
+        assert_int_equal(pthread_create(&a, NULL, race_main, &up), 0);
+        assert_int_equal(pthread_create(&b, NULL, race_main, &del), 0);
+        pthread_join(a, NULL);
+        pthread_join(b, NULL);
+        assert_int_equal(up.rc, 0);
+        struct stat sb;
+        if (cbd_store_object_get(store, "meshes", id, NULL, NULL) == 1 && stat(path, &sb) != 0)
+            orphans++;
+        char by[72];
+        cbd_store_object_delete(store, "meshes", id, by);
+    }
+    assert_int_equal(orphans, 0);
+    assert_int_equal(cbd_store_bytes(store), 0);
+    pthread_barrier_destroy(&bar);
+    cbd_store_close(store);
+    rm_rf(dir);
+}
+
+/* Two bindings whose weights are byte-identical share one blob: deleting
+ * one while the other's job stores its weights must not unlink the blob
+ * under the new row. */
+static void a_binding_stored_while_its_weights_twin_is_deleted_keeps_its_blob(void **state)
+{
+    (void)state;
+    char dir[] = "/tmp/cagebind-race-XXXXXX", msg[256], path[1200];
+    assert_non_null(mkdtemp(dir));
+    cbd_store *store = NULL;
+    assert_int_equal(cbd_store_open(dir, &store, msg, sizeof msg), 0);
+    const char *id = "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+    cbd_store_blob_path(store, id, path, sizeof path);
+    pthread_barrier_t bar;
+    pthread_barrier_init(&bar, NULL, 2);
+    int orphans = 0;
+    for (int round = 0; round < 1500; round++) {
+        race_ctx pre = {store, NULL, id, 2, 0};
+        race_bind(&pre, "sha256:a"); /* the twin, present before the race */
+        assert_int_equal(pre.rc, 0);
+        race_ctx put = {store, &bar, id, 2, 0}, del = {store, &bar, id, 3, 0};
+        pthread_t a, b;
+        assert_int_equal(pthread_create(&a, NULL, race_main, &put), 0);
+        assert_int_equal(pthread_create(&b, NULL, race_main, &del), 0);
+        pthread_join(a, NULL);
+        pthread_join(b, NULL);
+        assert_int_equal(put.rc, 0);
+        assert_int_equal(del.rc, 0);
+        cbd_binding_row row;
+        struct stat sb;
+        assert_int_equal(cbd_store_binding_get(store, "sha256:b", &row), 1);
+        orphans += stat(path, &sb) != 0;
+        cbd_binding_row_free(&row);
+        assert_int_equal(cbd_store_binding_delete(store, "sha256:b"), 0);
+        assert_int_not_equal(stat(path, &sb), 0); /* the last user took it along */
+    }
+    assert_int_equal(orphans, 0);
+    pthread_barrier_destroy(&bar);
+    cbd_store_close(store);
+    rm_rf(dir);
+}
+
 int main(void)
 {
     curl_global_init(CURL_GLOBAL_ALL);
@@ -1730,6 +2036,10 @@ int main(void)
         cmocka_unit_test(bind_job_weights_match_the_cpu_reference),
         cmocka_unit_test(an_fp32_binding_is_close_to_the_fp64_reference),
         cmocka_unit_test(deform_round_trips_reproduce_rest_and_translation),
+        cmocka_unit_test(a_deform_with_an_unknown_dtype_is_400_before_any_work),
+        cmocka_unit_test(problems_keep_their_json_body_when_the_url_is_not_utf8),
+        cmocka_unit_test(an_aborted_upload_leaves_no_temp_file_and_no_object),
+        cmocka_unit_test(ids_that_are_not_content_hashes_never_reach_the_filesystem),
         cmocka_unit_test(harmonic_and_imvc_bindings_are_partitions_of_unity_with_reports),
         cmocka_unit_test(harmonic_defaults_and_explicit_defaults_are_one_binding),
         cmocka_unit_test(a_solver_without_a_device_version_runs_on_the_cpu_and_says_so),
@@ -1749,6 +2059,8 @@ int main(void)
         cmocka_unit_test(deform_over_the_limit_is_413),
         cmocka_unit_test(a_job_that_cannot_read_its_mesh_fails_with_a_problem),
         cmocka_unit_test(a_job_interrupted_by_a_restart_finishes_after_it),
+        cmocka_unit_test(an_upload_racing_a_delete_never_leaves_a_row_without_its_blob),
+        cmocka_unit_test(a_binding_stored_while_its_weights_twin_is_deleted_keeps_its_blob),
     };
     int failed = cmocka_run_group_tests_name("api", shared, main_setup, main_teardown);
     failed += cmocka_run_group_tests_name("api_own_servers", own, NULL, NULL);
