@@ -30,7 +30,75 @@
  * normal range) with the exponent split off by bit operations, all FMAs;
  * fp64 keeps the builtin. */
 #if CB_FP64
-#define CB_LOG(x) log(x)
+/* log(n / d) for n, d > 0 normal, one division: the exponents are split off
+ * by bit operations, the mantissa ratio brought into [1/sqrt 2, sqrt 2] by
+ * halving or doubling n's, and log r = 2 atanh s, s = (r - 1) / (r + 1) =
+ * (mn - md) / (mn + md), |s| <= 0.172, from its series (terms to s^19:
+ * truncation < 1e-17 relative). Replaces the builtin log and the division
+ * before it. */
+inline REALV cb_logq(REALV n, REALV d)
+{
+    MASKV bn = CB_GCAT(as_long, VW)(n), bd = CB_GCAT(as_long, VW)(d);
+    const MASKV mant = (MASKV)0x000fffffffffffffL, one_e = (MASKV)0x3ff0000000000000L;
+    MASKV ei = (bn >> 52) - (bd >> 52);
+    REALV mn = CB_GCAT(as_double, VW)((bn & mant) | one_e);
+    REALV md = CB_GCAT(as_double, VW)((bd & mant) | one_e);
+    const REAL r2 = 1.41421356237309504880;
+    MASKV hi = mn > md * r2, lo = mn * r2 < md;
+    mn = select(mn, mn * (REAL)0.5, hi);
+    mn = select(mn, mn + mn, lo);
+    ei = ei - hi + lo; /* masks are -1 where true */
+    REALV s = (mn - md) / (mn + md), z = s * s;
+    REALV y = (REALV)(1.0 / 19);
+    y = fma(y, z, (REALV)(1.0 / 17));
+    y = fma(y, z, (REALV)(1.0 / 15));
+    y = fma(y, z, (REALV)(1.0 / 13));
+    y = fma(y, z, (REALV)(1.0 / 11));
+    y = fma(y, z, (REALV)(1.0 / 9));
+    y = fma(y, z, (REALV)(1.0 / 7));
+    y = fma(y, z, (REALV)(1.0 / 5));
+    y = fma(y, z, (REALV)(1.0 / 3));
+    REALV s2 = s + s;
+    y = fma(s2 * z, y, s2);
+    return fma(CB_GCAT(convert_double, VW)(ei), (REALV)0.69314718055994530942, y);
+}
+/* atan2(y, x) with one division: a = min(|x|, |y|), b = max; the angle of
+ * a / b in [0, pi/4] is split into 4 pieces around theta_i = (2i + 1) pi / 32
+ * (chosen by comparing a with b tan(i pi / 16)), and
+ * atan(a / b) = theta_i + atan t, t = (a - c b) / (b + c a), c = tan theta_i,
+ * |t| <= tan(pi / 32) = 0.0985: series to t^17 (truncation < 1e-18). Then
+ * the octant and quadrant by symmetry. (0, 0) gives NaN (the builtin 0);
+ * such a point sits on the cage surface and is flagged anyway. */
+inline REALV cb_atan2(REALV y, REALV x)
+{
+    REALV ax = fabs(x), ay = fabs(y);
+    REALV a = min(ax, ay), b = max(ax, ay);
+    MASKV s1 = a > b * (REAL)0.19891236737965800691;
+    MASKV s2 = a > b * (REAL)0.41421356237309504880;
+    MASKV s3 = a > b * (REAL)0.66817863791929891999;
+    REALV c = select(select(select((REALV)0.098491403357164253078,
+                                   (REALV)0.30334668360734239167, s1),
+                            (REALV)0.53451113595079154195, s2),
+                     (REALV)0.82067879082866033342, s3);
+    REALV th = select(select(select((REALV)(CB_PI / 32), (REALV)(3 * CB_PI / 32), s1),
+                             (REALV)(5 * CB_PI / 32), s2),
+                      (REALV)(7 * CB_PI / 32), s3);
+    REALV t = (a - c * b) / fma(c, a, b), z = t * t;
+    REALV p = (REALV)(-1.0 / 17);
+    p = fma(p, z, (REALV)(1.0 / 15));
+    p = fma(p, z, (REALV)(-1.0 / 13));
+    p = fma(p, z, (REALV)(1.0 / 11));
+    p = fma(p, z, (REALV)(-1.0 / 9));
+    p = fma(p, z, (REALV)(1.0 / 7));
+    p = fma(p, z, (REALV)(-1.0 / 5));
+    p = fma(p, z, (REALV)(1.0 / 3));
+    REALV r = th + fma(-t * z, p, t);
+    r = select(r, (REALV)(CB_PI / 2) - r, ay > ax);
+    r = select(r, (REALV)CB_PI - r, x < (REALV)0);
+    return copysign(r, y);
+}
+#define CB_LOGQ(n, d) cb_logq(n, d)
+#define CB_ATAN2(y, x) cb_atan2(y, x)
 #else
 inline REALV cb_logf(REALV x)
 {
@@ -55,7 +123,8 @@ inline REALV cb_logf(REALV x)
     y = fma((REALV)-0.5f, z, y);
     return fma(e, (REALV)0.693359375f, m + y);
 }
-#define CB_LOG(x) cb_logf(x)
+#define CB_LOGQ(n, d) cb_logf((n) / (d))
+#define CB_ATAN2(y, x) atan2(y, x)
 #endif
 #endif
 
@@ -131,7 +200,7 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                 REALV den = select(r - el, (REAL)2 * (cx * cx + cy * cy + cz * cz), opp);
                 MASKV edge = !(den > (el * eps_e) * dd);
                 bad |= edge;
-                REALV qq = CB_LOG(num / select(den, one, edge)) * (inv4pi / el);
+                REALV qq = CB_LOGQ(num, select(den, one, edge)) * (inv4pi / el);
                 es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq, es[4] = dot;
                 jx[k] = cx; jy[k] = cy; jz[k] = cz; q[k] = qq; ab[k] = dot;
             } else {
@@ -141,7 +210,7 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
         }
         REALV det = -(ex[0] * jx[0] + ey[0] * jy[0] + ez[0] * jz[0]); /* e0 . (e1 x e2) */
         REALV den = l[0] * l[1] * l[2] + ab[2] * l[2] + ab[1] * l[1] + ab[0] * l[0];
-        REALV om2 = atan2(det, den); /* Omega / 2 */
+        REALV om2 = CB_ATAN2(det, den); /* Omega / 2 */
         bad |= (REAL)2 * fabs(om2) > faceom;
         REALV om = om2 * ((REAL)2 * inv4pi);
 
