@@ -372,6 +372,19 @@ static void drop_blob_if_unused(cbd_store *s, const char *id)
     }
 }
 
+/* Deletes the row (sql binds id) and then the blob if nothing else uses it.
+ * Called with the store lock held. Returns 0 or -1. */
+static int delete_row_then_blob(cbd_store *s, const char *sql, const char *id, const char *blob)
+{
+    sqlite3_stmt *st = prep(s, sql);
+    if (!st) return -1;
+    bind_text(st, 1, id);
+    int rc = exec_done(s, st);
+    sqlite3_finalize(st);
+    if (rc == 0) drop_blob_if_unused(s, blob);
+    return rc;
+}
+
 int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, char by[72])
 {
     char sql[160];
@@ -397,14 +410,7 @@ int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, cha
         goto done;
     }
     snprintf(sql, sizeof sql, "DELETE FROM %s WHERE id = ?", table);
-    sqlite3_stmt *st = prep(s, sql);
-    if (!st)
-        goto done;
-    bind_text(st, 1, id);
-    rc = exec_done(s, st);
-    sqlite3_finalize(st);
-    if (rc == 0)
-        drop_blob_if_unused(s, id);
+    rc = delete_row_then_blob(s, sql, id, id);
 done:
     unlock(s);
     return rc;
@@ -420,14 +426,7 @@ int cbd_store_binding_delete(cbd_store *s, const char *id)
         rc = r == 0 ? 1 : -1;
         goto done;
     }
-    sqlite3_stmt *st = prep(s, "DELETE FROM bindings WHERE id = ?");
-    if (!st)
-        goto done;
-    bind_text(st, 1, id);
-    rc = exec_done(s, st);
-    sqlite3_finalize(st);
-    if (rc == 0)
-        drop_blob_if_unused(s, weights);
+    rc = delete_row_then_blob(s, "DELETE FROM bindings WHERE id = ?", id, weights);
 done:
     unlock(s);
     return rc;
