@@ -160,32 +160,8 @@ static void mvc_agrees_with_the_trigonometric_formula_of_ju_et_al(void **state)
     }
 }
 
-static void rotation(double ax, double ay, double az, double R[9])
-{
-    double cx = cos(ax), sx = sin(ax), cy = cos(ay), sy = sin(ay), cz = cos(az), sz = sin(az);
-    double Rx[9] = {1, 0, 0, 0, cx, -sx, 0, sx, cx}, Ry[9] = {cy, 0, sy, 0, 1, 0, -sy, 0, cy},
-           Rz[9] = {cz, -sz, 0, sz, cz, 0, 0, 0, 1}, T[9];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            T[3 * i + j] = 0;
-            for (int k = 0; k < 3; k++) T[3 * i + j] += Ry[3 * i + k] * Rx[3 * k + j];
-        }
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            R[3 * i + j] = 0;
-            for (int k = 0; k < 3; k++) R[3 * i + j] += Rz[3 * i + k] * T[3 * k + j];
-        }
-}
-
-static void apply(const double A[9], const double b[3], const double *in, double *out, size_t n)
-{
-    for (size_t i = 0; i < n; i++) {
-        double q[3];
-        for (int r = 0; r < 3; r++)
-            q[r] = A[3 * r] * in[3 * i] + A[3 * r + 1] * in[3 * i + 1] + A[3 * r + 2] * in[3 * i + 2] + b[r];
-        memcpy(out + 3 * i, q, sizeof q);
-    }
-}
+#define rotation fx_rotation
+#define apply fx_apply_affine
 
 static void mvc_are_invariant_under_rigid_motion_and_uniform_scale(void **state)
 {

@@ -53,4 +53,9 @@ void fx_unit_normal(const cb_mesh *m, size_t t, double n[3]);
  * points exactly on every vertex, edge midpoint and face. */
 double *fx_acceptance_points(const cb_mesh *m, size_t *count, unsigned long long seed);
 
+/* Rotation matrix (row-major) R = Rz(az) Ry(ay) Rx(ax). */
+void fx_rotation(double ax, double ay, double az, double R[9]);
+/* out_i = A in_i + b for n points (3n doubles); in and out may alias. */
+void fx_apply_affine(const double A[9], const double b[3], const double *in, double *out, size_t n);
+
 #endif
