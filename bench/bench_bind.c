@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 
 #include "cl_internal.h"
 #include "fixtures.h"
@@ -82,6 +83,18 @@ static double *model_points(size_t n, unsigned seed)
     return p;
 }
 
+/* CPU seconds of the whole process (every PoCL thread): user and system.
+ * System time is mostly the first-touch faults of the fresh output pages,
+ * whose cost on this VM varies from run to run (the host backs the guest's
+ * pages lazily); user time is the arithmetic and is the steadier figure. */
+static void cpu_times(double *user, double *sys)
+{
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    *user = (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec;
+    *sys = (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec;
+}
+
 static double peak(cb_cl_engine *e, cb_precision prec)
 {
     cb_cl_program *cp;
@@ -140,9 +153,9 @@ int main(int argc, char **argv)
     printf("model: %d points (1%% outside the cage); reference: cb_bind_cpu, 1 thread, fp64,\n"
            "timed on the first %d points and compared as throughput (pairs = points x faces)\n\n",
            (int)npts, (int)nref);
-    printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %9s %7s %6s\n", "method", "tris", "verts",
-           "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "kern Mp/s", "to host",
-           "% peak");
+    printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %9s %7s %6s %6s %6s\n", "method", "tris",
+           "verts", "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "kern Mp/s",
+           "to host", "% peak", "user s", "sys s");
     const int shapes[3][2] = {{10, 6}, {25, 11}, {50, 21}};
     for (int c = 0; c < 3; c++) {
         char tag[16];
@@ -163,22 +176,26 @@ int main(int argc, char **argv)
             for (int p = 0; p < 1 + has64; p++) {
                 e->kernel_s = 0;
                 e->host_pts = 0;
+                double u0, s0, u1, s1;
+                cpu_times(&u0, &s0);
                 t0 = cb_cl_now();
                 if (cb_bind_cl(e, &cage, pts, npts, &o, (cb_precision)p, &w, &err) != CB_OK) {
                     fprintf(stderr, "bench_bind: %s\n", err.message);
                     return 1;
                 }
                 double t = cb_cl_now() - t0;
+                cpu_times(&u1, &s1);
                 cb_weights_free(&w);
                 double rate = (double)npts * (double)cage.ntris / t;
                 double krate = e->kernel_s > 0 ? (double)npts * (double)cage.ntris / e->kernel_s : 0;
                 double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
                 char host[16];
                 snprintf(host, sizeof host, "%.1f%%", 100.0 * (double)e->host_pts / (double)npts);
-                printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%%\n",
+                printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%% "
+                       "%6.2f %6.2f\n",
                        p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, tref,
                        ref_rate * 1e-6, p ? "fp64" : "fp32", t, rate * 1e-6, rate / ref_rate,
-                       krate * 1e-6, host, pk[p] > 0 ? 100 * fl / pk[p] : 0.0);
+                       krate * 1e-6, host, pk[p] > 0 ? 100 * fl / pk[p] : 0.0, u1 - u0, s1 - s0);
             }
         }
         cb_mesh_free(&cage);
@@ -186,7 +203,8 @@ int main(int argc, char **argv)
     printf("\n'kern Mp/s': the bind kernels alone (no staging, copies or host fallback).\n");
     printf("'to host': points the kernels flag for the host (the fp64 reference, or\n"
            "Green's exterior extension); included in 'dev s'. %% peak assumes %.0f (MVC)\n"
-           "/ %.0f (Green) flops per pair.\n",
+           "/ %.0f (Green) flops per pair. 'user s', 'sys s': CPU time of all the\n"
+           "device's threads; 'sys' is mostly first-touch faults of the output pages.\n",
            FLOPS_MVC, FLOPS_GREEN);
     free(pts);
     cb_cl_engine_free(e);

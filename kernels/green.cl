@@ -1,7 +1,7 @@
 /* Green coordinates (Lipman, Levin, Cohen-Or 2008) in Urago's closed form,
- * VW points per work-item. Per face t the host passes fd[16 t ...] =
- * { n (3), area, n x d_0 (3), n x d_1 (3), n x d_2 (3), |d_0|, |d_1|, |d_2| }
- * with d_k = v_{k+1} - v_{k+2}, and tm the schedule of kernels/mvc.cl:
+ * CB_NB vectors of VW points per work-item. Per face t the host passes
+ * fd[16 t ...] = { n (3), area, n x d_0 (3), n x d_1 (3), n x d_2 (3),
+ * |d_0|, |d_1|, |d_2| } with d_k = v_{k+1} - v_{k+2}, and tm the schedule of kernels/mvc.cl:
  * |e_k| is computed once per vertex, and J, the log term C and
  * e_{k+1} . e_{k+2} once per edge (J changes sign with the edge's
  * direction), which leaves one atan2 per triangle and 1.5 log. Scratch rows
@@ -17,18 +17,18 @@
  * the host extends across its nearest face.
  *
  * Speed (bench_bind, each change alone): unrolled corner/edge loops, scratch
- * through REALV pointers, one division per edge instead of two, and fp32
- * log from Cephes' polynomial: 1.2-1.3x together; atan2 and the remaining
- * log dominate. */
+ * through REALV pointers, one division per edge instead of two, log and
+ * atan2 as one-division polynomials in both precisions (the fp32 builtins
+ * took 1.2-1.5x the CPU time per pair) and CB_NB vectors of points per
+ * work-item. Most of what is left on a CPU device is writing the (nv + nt)-wide double rows:
+ * the first touch of their fresh pages is about as much CPU time again as
+ * the arithmetic (bench_bind's 'sys s'). */
 
 #ifndef CB_GREEN_HELPERS
 #define CB_GREEN_HELPERS
 #define CB_GCAT2(a, b) a##b
 #define CB_GCAT(a, b) CB_GCAT2(a, b)
 #define CB_GOUTV CB_GCAT(OUTT, VW)
-/* log x for x > 0 finite. fp32: Cephes' logf (Moshier; ~1 ulp over the
- * normal range) with the exponent split off by bit operations, all FMAs;
- * fp64 keeps the builtin. */
 #if CB_FP64
 /* log(n / d) for n, d > 0 normal, one division: the exponents are split off
  * by bit operations, the mantissa ratio brought into [1/sqrt 2, sqrt 2] by
@@ -100,31 +100,55 @@ inline REALV cb_atan2(REALV y, REALV x)
 #define CB_LOGQ(n, d) cb_logq(n, d)
 #define CB_ATAN2(y, x) cb_atan2(y, x)
 #else
-inline REALV cb_logf(REALV x)
+/* fp32: the same two functions with float bit layouts and shorter series:
+ * log's to s^9 (|s| <= 0.172, truncation < 3e-9 relative), atan's to t^7
+ * (truncation < 2e-10), both below float's rounding. The builtin atan2 and
+ * a log of n / d cost 2x more per pair (bench_bind, 2000 faces). */
+inline REALV cb_logq(REALV n, REALV d)
 {
-    MASKV bits = CB_GCAT(as_int, VW)(x);
-    MASKV ei = ((bits >> 23) & 0xff) - 126;
-    REALV m = CB_GCAT(as_float, VW)((bits & (MASKV)0x807fffff) | (MASKV)0x3f000000);
-    MASKV lt = m < (REALV)0.70710678f;
-    REALV e = CB_GCAT(convert_float, VW)(ei) - select((REALV)0, (REALV)1, lt);
-    m = select(m - (REALV)1, m + m - (REALV)1, lt);
-    REALV z = m * m;
-    REALV y = (REALV)7.0376836292e-2f;
-    y = fma(y, m, (REALV)-1.1514610310e-1f);
-    y = fma(y, m, (REALV)1.1676998740e-1f);
-    y = fma(y, m, (REALV)-1.2420140846e-1f);
-    y = fma(y, m, (REALV)1.4249322787e-1f);
-    y = fma(y, m, (REALV)-1.6668057665e-1f);
-    y = fma(y, m, (REALV)2.0000714765e-1f);
-    y = fma(y, m, (REALV)-2.4999993993e-1f);
-    y = fma(y, m, (REALV)3.3333331174e-1f);
-    y = y * m * z;
-    y = fma(e, (REALV)-2.12194440e-4f, y);
-    y = fma((REALV)-0.5f, z, y);
-    return fma(e, (REALV)0.693359375f, m + y);
+    MASKV bn = CB_GCAT(as_int, VW)(n), bd = CB_GCAT(as_int, VW)(d);
+    const MASKV mant = (MASKV)0x007fffff, one_e = (MASKV)0x3f800000;
+    MASKV ei = (bn >> 23) - (bd >> 23);
+    REALV mn = CB_GCAT(as_float, VW)((bn & mant) | one_e);
+    REALV md = CB_GCAT(as_float, VW)((bd & mant) | one_e);
+    const REAL r2 = 1.41421356f;
+    MASKV hi = mn > md * r2, lo = mn * r2 < md;
+    mn = select(mn, mn * 0.5f, hi);
+    mn = select(mn, mn + mn, lo);
+    ei = ei - hi + lo;
+    REALV s = (mn - md) / (mn + md), z = s * s;
+    REALV y = (REALV)(1.0f / 9);
+    y = fma(y, z, (REALV)(1.0f / 7));
+    y = fma(y, z, (REALV)(1.0f / 5));
+    y = fma(y, z, (REALV)(1.0f / 3));
+    REALV s2 = s + s;
+    y = fma(s2 * z, y, s2);
+    return fma(CB_GCAT(convert_float, VW)(ei), (REALV)0.693147181f, y);
 }
-#define CB_LOGQ(n, d) cb_logf((n) / (d))
-#define CB_ATAN2(y, x) atan2(y, x)
+inline REALV cb_atan2(REALV y, REALV x)
+{
+    REALV ax = fabs(x), ay = fabs(y);
+    REALV a = min(ax, ay), b = max(ax, ay);
+    MASKV s1 = a > b * 0.198912367f;
+    MASKV s2 = a > b * 0.414213562f;
+    MASKV s3 = a > b * 0.668178638f;
+    REALV c = select(select(select((REALV)0.0984914034f, (REALV)0.303346684f, s1),
+                            (REALV)0.534511136f, s2),
+                     (REALV)0.820678791f, s3);
+    REALV th = select(select(select((REALV)(CB_PI / 32), (REALV)(3 * CB_PI / 32), s1),
+                             (REALV)(5 * CB_PI / 32), s2),
+                      (REALV)(7 * CB_PI / 32), s3);
+    REALV t = (a - c * b) / fma(c, a, b), z = t * t;
+    REALV p = (REALV)(1.0f / 7);
+    p = fma(p, z, (REALV)(-1.0f / 5));
+    p = fma(p, z, (REALV)(1.0f / 3));
+    REALV r = th + fma(-t * z, p, t);
+    r = select(r, (REALV)(CB_PI / 2) - r, ay > ax);
+    r = select(r, (REALV)CB_PI - r, x < (REALV)0);
+    return copysign(r, y);
+}
+#define CB_LOGQ(n, d) cb_logq(n, d)
+#define CB_ATAN2(y, x) cb_atan2(y, x)
 #endif
 #endif
 
@@ -134,117 +158,121 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                               REAL tol_d, REAL eps_e, REAL eps_f, uint cnt,
                               CB_SCR REAL *scr, __global OUTT *out, __global int *flag)
 {
-    size_t g = get_global_id(0);
     CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 5 * (size_t)tm[8 * nt]);
     CB_SCR REAL *fb = wb + (size_t)nv * VW;
     CB_SCR REAL *lb = fb + VW, *eb = lb + (size_t)nv * VW;
     CB_SCR REALV *wv = (CB_SCR REALV *)wb, *lv = (CB_SCR REALV *)lb;
-    const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
-                z = ((__global const REALV *)pz)[g];
-    for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
-    const size_t ncols = (size_t)nv + nt, i0 = g * VW;
-    const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
-    __global OUTT *o = out + i0 * ncols;
-    __private OUTT row[VW];
-    CB_GOUTV all = (CB_GOUTV)0;
-    MASKV bad = (MASKV)0;
-    const REALV one = (REALV)1, zero = (REALV)0;
-    const REAL inv4pi = (REAL)0.25 / CB_PI;
-    const REAL faceom = (REAL)2 * CB_PI * ((REAL)1 - eps_f);
+    /* CB_NB vectors of points one after the other per work-item. */
+    for (uint bk = 0; bk < CB_NB; bk++) {
+        const size_t g = get_global_id(0) * CB_NB + bk;
+        if (g * VW >= cnt) break;
+        const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
+                    z = ((__global const REALV *)pz)[g];
+        for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
+        const size_t ncols = (size_t)nv + nt, i0 = g * VW;
+        const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
+        __global OUTT *o = out + i0 * ncols;
+        __private OUTT row[VW];
+        CB_GOUTV all = (CB_GOUTV)0;
+        MASKV bad = (MASKV)0;
+        const REALV one = (REALV)1, zero = (REALV)0;
+        const REAL inv4pi = (REAL)0.25 / CB_PI;
+        const REAL faceom = (REAL)2 * CB_PI * ((REAL)1 - eps_f);
 
-    for (uint t = 0; t < nt; t++) {
-        __global const uint *m8 = tm + 8 * (size_t)t;
-        __global const REAL *f = fd + 16 * (size_t)t;
-        const uint iv[3] = {m8[0], m8[1], m8[2]};
-        const uint first = m8[3];
-        const REAL nx = f[0], ny = f[1], nz = f[2], area = f[3];
-        REALV ex[3], ey[3], ez[3], l[3];
-        #pragma unroll
-        for (int k = 0; k < 3; k++) {
-            ex[k] = cv[3 * iv[k]] - x;
-            ey[k] = cv[3 * iv[k] + 1] - y;
-            ez[k] = cv[3 * iv[k] + 2] - z;
-            if (first & (1u << k)) {
-                l[k] = sqrt(ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k]);
-                bad |= l[k] < tol_d;
-                lv[iv[k]] = l[k];
-            } else {
-                l[k] = lv[iv[k]];
+        for (uint t = 0; t < nt; t++) {
+            __global const uint *m8 = tm + 8 * (size_t)t;
+            __global const REAL *f = fd + 16 * (size_t)t;
+            const uint iv[3] = {m8[0], m8[1], m8[2]};
+            const uint first = m8[3];
+            const REAL nx = f[0], ny = f[1], nz = f[2], area = f[3];
+            REALV ex[3], ey[3], ez[3], l[3];
+            #pragma unroll
+            for (int k = 0; k < 3; k++) {
+                ex[k] = cv[3 * iv[k]] - x;
+                ey[k] = cv[3 * iv[k] + 1] - y;
+                ez[k] = cv[3 * iv[k] + 2] - z;
+                if (first & (1u << k)) {
+                    l[k] = sqrt(ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k]);
+                    bad |= l[k] < tol_d;
+                    lv[iv[k]] = l[k];
+                } else {
+                    l[k] = lv[iv[k]];
+                }
             }
-        }
-        /* Edge k: d_k = v_{k+1} - v_{k+2}; J_k = e_{k+2} x e_{k+1} =
-         * e_{k+2} x d_k, the second form accurate when p is near the edge. */
-        REALV jx[3], jy[3], jz[3], q[3], ab[3];
-        #pragma unroll
-        for (int k = 0; k < 3; k++) {
-            const uint code = m8[4 + k];
-            CB_SCR REALV *es = (CB_SCR REALV *)eb + (size_t)(code >> 2) * 5;
-            if (code & 1u) {
-                const int a = (k + 1) % 3, b = (k + 2) % 3;
-                const REAL dx = cv[3 * iv[a]] - cv[3 * iv[b]];
-                const REAL dy = cv[3 * iv[a] + 1] - cv[3 * iv[b] + 1];
-                const REAL dz = cv[3 * iv[a] + 2] - cv[3 * iv[b] + 2];
-                REALV cx = ey[b] * dz - ez[b] * dy, cy = ez[b] * dx - ex[b] * dz,
-                      cz = ex[b] * dy - ey[b] * dx;
-                REALV dot = ex[a] * ex[b] + ey[a] * ey[b] + ez[a] * ez[b];
-                /* R - |d| cancels when p nears the edge's interior (e_{k+1}
-                 * and e_{k+2} opposite); then use 2 |J|^2 / ((l l - ab)(R + |d|)). */
-                const REAL el = f[13 + k];
-                REALV r = l[a] + l[b];
-                /* One division: (R + |d|) / gg as num / den, and the edge
-                 * test gg > eps_e |d| multiplied out (den, dd > 0). */
-                MASKV opp = dot < zero;
-                REALV rp = r + el;
-                REALV dd = select(one, (l[a] * l[b] - dot) * rp, opp);
-                REALV num = select(rp, rp * dd, opp);
-                REALV den = select(r - el, (REAL)2 * (cx * cx + cy * cy + cz * cz), opp);
-                MASKV edge = !(den > (el * eps_e) * dd);
-                bad |= edge;
-                REALV qq = CB_LOGQ(num, select(den, one, edge)) * (inv4pi / el);
-                es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq, es[4] = dot;
-                jx[k] = cx; jy[k] = cy; jz[k] = cz; q[k] = qq; ab[k] = dot;
-            } else {
-                jx[k] = es[0], jy[k] = es[1], jz[k] = es[2], q[k] = es[3], ab[k] = es[4];
+            /* Edge k: d_k = v_{k+1} - v_{k+2}; J_k = e_{k+2} x e_{k+1} =
+             * e_{k+2} x d_k, the second form accurate when p is near the edge. */
+            REALV jx[3], jy[3], jz[3], q[3], ab[3];
+            #pragma unroll
+            for (int k = 0; k < 3; k++) {
+                const uint code = m8[4 + k];
+                CB_SCR REALV *es = (CB_SCR REALV *)eb + (size_t)(code >> 2) * 5;
+                if (code & 1u) {
+                    const int a = (k + 1) % 3, b = (k + 2) % 3;
+                    const REAL dx = cv[3 * iv[a]] - cv[3 * iv[b]];
+                    const REAL dy = cv[3 * iv[a] + 1] - cv[3 * iv[b] + 1];
+                    const REAL dz = cv[3 * iv[a] + 2] - cv[3 * iv[b] + 2];
+                    REALV cx = ey[b] * dz - ez[b] * dy, cy = ez[b] * dx - ex[b] * dz,
+                          cz = ex[b] * dy - ey[b] * dx;
+                    REALV dot = ex[a] * ex[b] + ey[a] * ey[b] + ez[a] * ez[b];
+                    /* R - |d| cancels when p nears the edge's interior (e_{k+1}
+                     * and e_{k+2} opposite); then use 2 |J|^2 / ((l l - ab)(R + |d|)). */
+                    const REAL el = f[13 + k];
+                    REALV r = l[a] + l[b];
+                    /* One division: (R + |d|) / gg as num / den, and the edge
+                     * test gg > eps_e |d| multiplied out (den, dd > 0). */
+                    MASKV opp = dot < zero;
+                    REALV rp = r + el;
+                    REALV dd = select(one, (l[a] * l[b] - dot) * rp, opp);
+                    REALV num = select(rp, rp * dd, opp);
+                    REALV den = select(r - el, (REAL)2 * (cx * cx + cy * cy + cz * cz), opp);
+                    MASKV edge = !(den > (el * eps_e) * dd);
+                    bad |= edge;
+                    REALV qq = CB_LOGQ(num, select(den, one, edge)) * (inv4pi / el);
+                    es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq, es[4] = dot;
+                    jx[k] = cx; jy[k] = cy; jz[k] = cz; q[k] = qq; ab[k] = dot;
+                } else {
+                    jx[k] = es[0], jy[k] = es[1], jz[k] = es[2], q[k] = es[3], ab[k] = es[4];
+                }
+                if (code & 2u) { jx[k] = -jx[k]; jy[k] = -jy[k]; jz[k] = -jz[k]; }
             }
-            if (code & 2u) { jx[k] = -jx[k]; jy[k] = -jy[k]; jz[k] = -jz[k]; }
-        }
-        REALV det = -(ex[0] * jx[0] + ey[0] * jy[0] + ez[0] * jz[0]); /* e0 . (e1 x e2) */
-        REALV den = l[0] * l[1] * l[2] + ab[2] * l[2] + ab[1] * l[1] + ab[0] * l[0];
-        REALV om2 = CB_ATAN2(det, den); /* Omega / 2 */
-        bad |= (REAL)2 * fabs(om2) > faceom;
-        REALV om = om2 * ((REAL)2 * inv4pi);
+            REALV det = -(ex[0] * jx[0] + ey[0] * jy[0] + ez[0] * jz[0]); /* e0 . (e1 x e2) */
+            REALV den = l[0] * l[1] * l[2] + ab[2] * l[2] + ab[1] * l[1] + ab[0] * l[0];
+            REALV om2 = CB_ATAN2(det, den); /* Omega / 2 */
+            bad |= (REAL)2 * fabs(om2) > faceom;
+            REALV om = om2 * ((REAL)2 * inv4pi);
 
-        REALV pxv = -om * nx + q[0] * f[4] + q[1] * f[7] + q[2] * f[10];
-        REALV pyv = -om * ny + q[0] * f[5] + q[1] * f[8] + q[2] * f[11];
-        REALV pzv = -om * nz + q[0] * f[6] + q[1] * f[9] + q[2] * f[12];
-        const REAL inv2a = (REAL)0.5 / area;
-        REALV psi = -om * det * inv2a;
-        #pragma unroll
-        for (int k = 0; k < 3; k++) {
-            psi -= q[k] * (jx[k] * nx + jy[k] * ny + jz[k] * nz);
-            wv[iv[k]] += (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a;
+            REALV pxv = -om * nx + q[0] * f[4] + q[1] * f[7] + q[2] * f[10];
+            REALV pyv = -om * ny + q[0] * f[5] + q[1] * f[8] + q[2] * f[11];
+            REALV pzv = -om * nz + q[0] * f[6] + q[1] * f[9] + q[2] * f[12];
+            const REAL inv2a = (REAL)0.5 / area;
+            REALV psi = -om * det * inv2a;
+            #pragma unroll
+            for (int k = 0; k < 3; k++) {
+                psi -= q[k] * (jx[k] * nx + jy[k] * ny + jz[k] * nz);
+                wv[iv[k]] += (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a;
+            }
+            /* psi_t has this triangle alone: straight into the output rows. */
+            CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(psi);
+            all += c;
+            VSTOREV(c, 0, row);
+            for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + nv + t] = row[l];
         }
-        /* psi_t has this triangle alone: straight into the output rows. */
-        CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(psi);
-        all += c;
-        VSTOREV(c, 0, row);
-        for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + nv + t] = row[l];
-    }
-    /* Row by row of the scratch (contiguous), each into its column of the
-     * VW output rows; the sums as vector adds. */
-    CB_GOUTV wn = (CB_GOUTV)0;
-    for (size_t v = 0; v < nv; v++) {
-        CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(wv[v]);
-        wn += c;
-        VSTOREV(c, 0, row);
-        for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + v] = row[l];
-    }
-    __private OUTT swn[VW], sall[VW];
-    VSTOREV(wn, 0, swn);
-    VSTOREV(all, 0, sall);
-    VSTOREV(select(zero, one, bad), 0, fb);
-    for (uint l = 0; l < nl; l++) {
-        int fl = fb[l] != (REAL)0 || !isfinite(swn[l]) || !isfinite(sall[l]);
-        flag[i0 + l] = fl ? 1 : swn[l] < (OUTT)0.5 ? 2 : 0;
+        /* Row by row of the scratch (contiguous), each into its column of the
+         * VW output rows; the sums as vector adds. */
+        CB_GOUTV wn = (CB_GOUTV)0;
+        for (size_t v = 0; v < nv; v++) {
+            CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(wv[v]);
+            wn += c;
+            VSTOREV(c, 0, row);
+            for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + v] = row[l];
+        }
+        __private OUTT swn[VW], sall[VW];
+        VSTOREV(wn, 0, swn);
+        VSTOREV(all, 0, sall);
+        VSTOREV(select(zero, one, bad), 0, fb);
+        for (uint l = 0; l < nl; l++) {
+            int fl = fb[l] != (REAL)0 || !isfinite(swn[l]) || !isfinite(sall[l]);
+            flag[i0 + l] = fl ? 1 : swn[l] < (OUTT)0.5 ? 2 : 0;
+        }
     }
 }

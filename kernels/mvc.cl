@@ -1,41 +1,45 @@
-/* Mean value coordinates in 3D (Ju, Schaefer, Warren 2005), VW points per
- * work-item, in the vector form of their section 3.2 (as lib/mvc.c): the
- * integral of the sphere's normal over the projected triangle is
- * m = sum_k theta_k X_k / |X_k| (times 1/2), X_k = e_{k+1} x e_{k+2} taken
- * as e_{k+1} x (v_{k+2} - v_{k+1}) so it stays accurate near an edge,
- * theta_k = 2 asin(|u_{k+1} - u_{k+2}| / 2), and the unnormalized weights are
- * w_k = m . X_k / (2 det), det = N . e_0.
+/* Mean value coordinates in 3D (Ju, Schaefer, Warren 2005), CB_NB vectors
+ * of VW points per work-item, in the vector form of their section 3.2 (as
+ * lib/mvc.c): the integral of the sphere's normal over the projected
+ * triangle is m = sum_k theta_k X_k / |X_k| (times 1/2),
+ * X_k = e_{k+1} x e_{k+2} taken as e_{k+1} x (v_{k+2} - v_{k+1}) so it stays
+ * accurate near an edge, theta_k the arc between u_{k+1} and u_{k+2}, and
+ * the unnormalized weights are w_k = m . X_k / (2 det), det = N . e_0.
+ * theta_k / |X_k| comes without a square root: |X_k| = sin theta_k /
+ * (r_{k+1} r_{k+2}) with r = 1 / |e|, so it is (theta / sin theta) r r, and
+ * theta / sin theta is a polynomial in cos theta (cb_arc_ratio below).
  *
  * Sharing: 1/|e| depends on a vertex and X, theta / |X| on an edge, so each
  * is computed once per point and kept in the work-item's scratch (the host
  * orders the work: tm[8 t + 3] has bit k set where corner k is the vertex's
  * first use, tm[8 t + 4 + k] = slot << 2 | flip << 1 | first for the edge
  * opposite corner k; an edge's slot is reused once its triangles are done, so
- * the live edges stay few and in cache). This leaves 1.5 asin per triangle
- * (one per edge) and one division, and the explicit vectors map onto SIMD.
+ * the live edges stay few and in cache). Per triangle that leaves one
+ * division, half a square root and a division (1/|e|), and 1.5 polynomials;
+ * the explicit vectors map onto SIMD.
  *
  * Speed (measured with bench_bind on PoCL/AVX-512, each change alone): the
  * loops over corners and edges are unrolled (else ex[3].. live on the stack),
  * scratch is accessed through REALV pointers (vload16/vstore16 on local
- * memory compiled to three partial stores each), fp32 takes theta from
- * Cephes' asinf polynomial rather than the builtin, and every sqrt/division
+ * memory compiled to three partial stores each), and every sqrt/division
  * that is not needed is gone (PoCL's native_rsqrt/native_recip are plain
- * 1/sqrt and division, so the forms with the fewest of those win), and the
- * rows go out scratch row by scratch row: together 1.8x less CPU time per
- * pair in fp32, 1.2x in fp64. Build options (-cl-mad-enable,
- * -cl-fast-relaxed-math), VW = 8, work groups of 8 or 16, chunk size,
- * an integer-seeded rsqrt and dropping the any() branch made no measurable
- * difference after that.
+ * 1/sqrt and division, and the square root and division units are the
+ * bottleneck: the arc ratio in place of 2 asin(|u_a - u_b| / 2) / |X|, two
+ * square roots and a division per edge, cut the CPU time per pair by a
+ * sixth in fp32 and a third in fp64); the rows go out scratch row by scratch row, and
+ * CB_NB = 4 vectors per work-item pay PoCL's per-group start once (1.3x on
+ * a 100-face cage). Build options (-cl-mad-enable, -cl-fast-relaxed-math),
+ * VW = 8, work groups of 8 or 16, chunk size, an integer-seeded rsqrt and
+ * dropping the any() branch made no measurable difference.
  *
  * Scratch rows (VW values each): nv weights, nv inverse distances, a
  * spare row, then 4 per edge slot (tm[8 nt] slots: X, theta / |X|). At the
- * end each point's row is normalized and written row-major (OUTT, ncols = nv per point) into out,
- * with flag[i] = 1 for a point the host recomputes in fp64 with the
+ * end each point's row is normalized and written row-major (OUTT,
+ * ncols = nv per point) into out, with flag[i] = 1 for a point the host recomputes in fp64 with the
  * reference: within tol_d of a vertex, within eps_on of a triangle's plane
  * inside it (the surface), near a triangle's plane
  * (|det| < tau_flag |N| min_k d_k, where this form cancels), or with a
- * zero or
- * non-finite sum. With raw != 0 the rows are the unnormalized weights
+ * zero or non-finite sum. With raw != 0 the rows are the unnormalized weights
  * (interior-distance MVC rescales them per vertex, lib/imvc.c), flagged
  * the same way. tf[8 t] = { N (3), |N|, |g_0|, |g_1|, |g_2|, 0 }. */
 
@@ -45,27 +49,48 @@
 #define CB_CAT(a, b) CB_CAT2(a, b)
 #define CB_OUTV CB_CAT(OUTT, VW)
 #define CB_CONVERT_OUTV CB_CAT(convert_, CB_OUTV)
-/* theta = 2 asin(min(x, 1)), x >= 0. fp32: Cephes' asinf (Moshier,
- * ~2.5e-7 relative) in FMAs, both sides of its |x| > 1/2 branch computed
- * and selected; fp64 keeps the builtin (the kernel must match the reference
- * within 1e-10). */
-#if CB_FP64
-inline REALV cb_theta(REALV x) { return (REAL)2 * asin(min(x, (REALV)1)); }
-#else
-inline REALV cb_theta(REALV x)
+/* theta / sin theta as a function of c = cos theta in [0, 1]:
+ * acos(c) / sqrt(1 - c^2), analytic there (1 at c = 1, pi/2 at 0), from
+ * its Chebyshev fit in Horner form: degree 9 in fp32 (fit error 2e-8,
+ * 2e-7 with float rounding), 20 in fp64 (5e-17, 3e-16 evaluated). */
+inline REALV cb_arc_ratio(REALV c)
 {
-    x = min(x, (REALV)1);
-    MASKV big = x > (REALV)0.5f;
-    REALV zb = fma((REALV)(-0.5f), x, (REALV)0.5f); /* asin x = pi/2 - 2 asin sqrt(zb) */
-    REALV z = select(x * x, zb, big);
-    REALV a = select(x, sqrt(zb), big);
-    REALV p = fma(fma(fma(fma((REALV)4.2163199048e-2f, z, (REALV)2.4181311049e-2f), z,
-                          (REALV)4.5470025998e-2f), z, (REALV)7.4953002686e-2f), z,
-                  (REALV)1.6666752422e-1f);
-    REALV y = fma(a * z, p, a);
-    return select((REAL)2 * y, (REALV)CB_PI - (REAL)4 * y, big);
-}
+#if CB_FP64
+    REALV p = (REALV)0.000121174082910165463071;
+    p = fma(p, c, (REALV)-0.00139783205051662008465);
+    p = fma(p, c, (REALV)0.00765071834640775020199);
+    p = fma(p, c, (REALV)-0.0265627067573855363284);
+    p = fma(p, c, (REALV)0.0661554805215122119284);
+    p = fma(p, c, (REALV)-0.127177120005717778467);
+    p = fma(p, c, (REALV)0.199259552475843187207);
+    p = fma(p, c, (REALV)-0.266791684745752926932);
+    p = fma(p, c, (REALV)0.319239336554658178691);
+    p = fma(p, c, (REALV)-0.355850087628470718647);
+    p = fma(p, c, (REALV)0.382346978358849595983);
+    p = fma(p, c, (REALV)-0.405308742758651173124);
+    p = fma(p, c, (REALV)0.42931440406861930957);
+    p = fma(p, c, (REALV)-0.457113477519781357211);
+    p = fma(p, c, (REALV)0.490870660063045190575);
+    p = fma(p, c, (REALV)-0.53333308668409228613);
+    p = fma(p, c, (REALV)0.589048609751143365977);
+    p = fma(p, c, (REALV)-0.666666666258070185543);
+    p = fma(p, c, (REALV)0.785398163390506019239);
+    p = fma(p, c, (REALV)-0.999999999999952931238);
+    p = fma(p, c, (REALV)1.57079632679489656596);
+#else
+    REALV p = (REALV)-0.011162867835629329986f;
+    p = fma(p, c, (REALV)0.0678739382358109622479f);
+    p = fma(p, c, (REALV)-0.192104342714406215866f);
+    p = fma(p, c, (REALV)0.348387728703735443788f);
+    p = fma(p, c, (REALV)-0.480613707926702985196f);
+    p = fma(p, c, (REALV)0.576413713137495481544f);
+    p = fma(p, c, (REALV)-0.664857805966841113061f);
+    p = fma(p, c, (REALV)0.785263027729109279864f);
+    p = fma(p, c, (REALV)-0.999996000521926809741f);
+    p = fma(p, c, (REALV)1.57079630689389976749f);
 #endif
+    return p;
+}
 #endif
 
 __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, uint nt,
@@ -74,115 +99,127 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
                             REAL eps_on, REAL tau_flag, uint cnt, CB_SCR REAL *scr,
                             __global OUTT *out, __global int *flag, uint raw)
 {
-    size_t g = get_global_id(0);
     CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 4 * (size_t)tm[8 * nt]);
     CB_SCR REAL *rb = wb + (size_t)nv * VW, *eb = rb + (size_t)nv * VW + VW;
     CB_SCR REALV *wv = (CB_SCR REALV *)wb, *rv = (CB_SCR REALV *)rb;
-    const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
-                z = ((__global const REALV *)pz)[g];
-    for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
-    MASKV bad = (MASKV)0;
-    const REALV one = (REALV)1, zero = (REALV)0;
+    /* CB_NB vectors of points one after the other per work-item (PoCL's
+     * per-work-group start is then paid once for them). */
+    for (uint bk = 0; bk < CB_NB; bk++) {
+        const size_t g = get_global_id(0) * CB_NB + bk;
+        if (g * VW >= cnt) break;
+        const REALV x = ((__global const REALV *)px)[g], y = ((__global const REALV *)py)[g],
+                    z = ((__global const REALV *)pz)[g];
+        for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
+        MASKV bad = (MASKV)0;
+        const REALV one = (REALV)1, zero = (REALV)0;
 
-    for (uint t = 0; t < nt; t++) {
-        __global const uint *m8 = tm + 8 * (size_t)t;
-        __global const REAL *f = tf + 8 * (size_t)t;
-        const uint iv[3] = {m8[0], m8[1], m8[2]};
-        const uint first = m8[3];
-        REALV ex[3], ey[3], ez[3], r[3];
-        #pragma unroll
-        for (int k = 0; k < 3; k++) {
-            ex[k] = cv[3 * iv[k]] - x;
-            ey[k] = cv[3 * iv[k] + 1] - y;
-            ez[k] = cv[3 * iv[k] + 2] - z;
-            if (first & (1u << k)) {
-                REALV d2 = ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k];
-                bad |= d2 < tol_d * tol_d;
-                r[k] = one / sqrt(d2);
-                rv[iv[k]] = r[k];
-            } else {
-                r[k] = rv[iv[k]];
+        for (uint t = 0; t < nt; t++) {
+            __global const uint *m8 = tm + 8 * (size_t)t;
+            __global const REAL *f = tf + 8 * (size_t)t;
+            const uint iv[3] = {m8[0], m8[1], m8[2]};
+            const uint first = m8[3];
+            REALV ex[3], ey[3], ez[3], r[3];
+            #pragma unroll
+            for (int k = 0; k < 3; k++) {
+                ex[k] = cv[3 * iv[k]] - x;
+                ey[k] = cv[3 * iv[k] + 1] - y;
+                ez[k] = cv[3 * iv[k] + 2] - z;
+                if (first & (1u << k)) {
+                    REALV d2 = ex[k] * ex[k] + ey[k] * ey[k] + ez[k] * ez[k];
+                    bad |= d2 < tol_d * tol_d;
+                    r[k] = one / sqrt(d2);
+                    rv[iv[k]] = r[k];
+                } else {
+                    r[k] = rv[iv[k]];
+                }
             }
-        }
-        const REAL nx = f[0], ny = f[1], nz = f[2];
-        REALV det = nx * ex[0] + ny * ey[0] + nz * ez[0];
-        REALV adet = fabs(det);
+            const REAL nx = f[0], ny = f[1], nz = f[2];
+            REALV det = nx * ex[0] + ny * ey[0] + nz * ez[0];
+            REALV adet = fabs(det);
 
-        REALV Xx[3], Xy[3], Xz[3], q[3];
-        #pragma unroll
-        for (int k = 0; k < 3; k++) {
-            const uint code = m8[4 + k];
-            CB_SCR REALV *es = (CB_SCR REALV *)eb + (size_t)(code >> 2) * 4;
-            if (code & 1u) {
-                const int a = (k + 1) % 3, b = (k + 2) % 3;
-                const REAL gx = cv[3 * iv[b]] - cv[3 * iv[a]];
-                const REAL gy = cv[3 * iv[b] + 1] - cv[3 * iv[a] + 1];
-                const REAL gz = cv[3 * iv[b] + 2] - cv[3 * iv[a] + 2];
-                REALV cx = ey[a] * gz - ez[a] * gy, cy = ez[a] * gx - ex[a] * gz,
-                      cz = ex[a] * gy - ey[a] * gx;
-                REALV qx = ex[a] * r[a] - ex[b] * r[b], qy = ey[a] * r[a] - ey[b] * r[b],
-                      qz = ez[a] * r[a] - ez[b] * r[b];
-                REALV s2 = qx * qx + qy * qy + qz * qz;
-                REALV sh = (REAL)0.5 * sqrt(s2);
-                REALV th = cb_theta(sh);
-                REALV l2 = cx * cx + cy * cy + cz * cz;
-                REALV qq = select(th / sqrt(l2), zero, l2 <= zero);
-                es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq;
-                Xx[k] = cx; Xy[k] = cy; Xz[k] = cz; q[k] = qq;
-            } else {
-                Xx[k] = es[0], Xy[k] = es[1], Xz[k] = es[2], q[k] = es[3];
+            REALV Xx[3], Xy[3], Xz[3], q[3];
+            #pragma unroll
+            for (int k = 0; k < 3; k++) {
+                const uint code = m8[4 + k];
+                CB_SCR REALV *es = (CB_SCR REALV *)eb + (size_t)(code >> 2) * 4;
+                if (code & 1u) {
+                    const int a = (k + 1) % 3, b = (k + 2) % 3;
+                    const REAL gx = cv[3 * iv[b]] - cv[3 * iv[a]];
+                    const REAL gy = cv[3 * iv[b] + 1] - cv[3 * iv[a] + 1];
+                    const REAL gz = cv[3 * iv[b] + 2] - cv[3 * iv[a] + 2];
+                    REALV cx = ey[a] * gz - ez[a] * gy, cy = ez[a] * gx - ex[a] * gz,
+                          cz = ex[a] * gy - ey[a] * gx;
+                    /* theta / |X| = (theta / sin theta) r_a r_b, since
+                     * |X| = |e_a x e_b| = sin theta / (r_a r_b): no sqrt or
+                     * division while theta <= pi/2. Past that (c < 0), theta =
+                     * pi - theta' with cos theta' = -c: pi / |X| minus the same
+                     * ratio at -c (accurate up to theta = pi, where |X| -> 0). */
+                    REALV rr = r[a] * r[b];
+                    REALV c = (ex[a] * ex[b] + ey[a] * ey[b] + ez[a] * ez[b]) * rr;
+                    MASKV neg = c < zero;
+                    REALV qq = cb_arc_ratio(fabs(c)) * rr;
+                    if (any(neg)) {
+                        REALV l2 = cx * cx + cy * cy + cz * cz;
+                        REALV pix = select(CB_PI / sqrt(l2), zero, l2 <= zero);
+                        qq = select(qq, pix - qq, neg);
+                    }
+                    es[0] = cx, es[1] = cy, es[2] = cz, es[3] = qq;
+                    Xx[k] = cx; Xy[k] = cy; Xz[k] = cz; q[k] = qq;
+                } else {
+                    Xx[k] = es[0], Xy[k] = es[1], Xz[k] = es[2], q[k] = es[3];
+                }
+                if (code & 2u) { Xx[k] = -Xx[k]; Xy[k] = -Xy[k]; Xz[k] = -Xz[k]; }
             }
-            if (code & 2u) { Xx[k] = -Xx[k]; Xy[k] = -Xy[k]; Xz[k] = -Xz[k]; }
-        }
-        /* On the triangle: in its plane and inside all three edges (rare:
-         * tested only when some lane is near the plane). */
-        const REAL slack = eps_on * f[3];
-        MASKV inplane = adet <= slack;
-        MASKV skip = det == zero;
-        if (any(inplane)) {
-            MASKV on = inplane;
+            /* On the triangle: in its plane and inside all three edges (rare:
+             * tested only when some lane is near the plane). */
+            const REAL slack = eps_on * f[3];
+            MASKV inplane = adet <= slack;
+            MASKV skip = det == zero;
+            if (any(inplane)) {
+                MASKV on = inplane;
+                #pragma unroll
+                for (int k = 0; k < 3; k++)
+                    on &= nx * Xx[k] + ny * Xy[k] + nz * Xz[k] >= -slack * f[4 + k];
+                bad |= on;
+                skip |= on;
+            }
+            /* Near the plane relative to the nearest vertex: this form's
+             * error there is about eps d / h (see pick_thresholds). */
+            if (tau_flag > (REAL)0)
+                bad |= adet * max(max(r[0], r[1]), r[2]) < tau_flag * f[3];
+
+            REALV mx = q[0] * Xx[0] + q[1] * Xx[1] + q[2] * Xx[2];
+            REALV my = q[0] * Xy[0] + q[1] * Xy[1] + q[2] * Xy[2];
+            REALV mz = q[0] * Xz[0] + q[1] * Xz[1] + q[2] * Xz[2];
+            REALV inv = select((REAL)0.5 / select(det, one, skip), zero, skip);
             #pragma unroll
             for (int k = 0; k < 3; k++)
-                on &= nx * Xx[k] + ny * Xy[k] + nz * Xz[k] >= -slack * f[4 + k];
-            bad |= on;
-            skip |= on;
+                wv[iv[k]] += (mx * Xx[k] + my * Xy[k] + mz * Xz[k]) * inv;
         }
-        /* Near the plane relative to the nearest vertex: this form's
-         * error there is about eps d / h (see pick_thresholds). */
-        if (tau_flag > (REAL)0)
-            bad |= adet * max(max(r[0], r[1]), r[2]) < tau_flag * f[3];
 
-        REALV mx = q[0] * Xx[0] + q[1] * Xx[1] + q[2] * Xx[2];
-        REALV my = q[0] * Xy[0] + q[1] * Xy[1] + q[2] * Xy[2];
-        REALV mz = q[0] * Xz[0] + q[1] * Xz[1] + q[2] * Xz[2];
-        REALV inv = select((REAL)0.5 / select(det, one, skip), zero, skip);
-        #pragma unroll
-        for (int k = 0; k < 3; k++)
-            wv[iv[k]] += (mx * Xx[k] + my * Xy[k] + mz * Xz[k]) * inv;
-    }
-
-    /* Normalize and write this work-item's points row-major. The sums are
-     * vector adds in the output precision (fp32 sums of a few hundred
-     * weights would cost ~1e-6 of the point's distance to the centre). */
-    CB_OUTV sv = (CB_OUTV)0;
-    for (uint v = 0; v < nv; v++) sv += CB_CONVERT_OUTV(wv[v]);
-    CB_OUTV fv = sv * CB_CONVERT_OUTV(select(one, zero, bad)); /* bad: 0 */
-    __private OUTT sums[VW], row[VW];
-    VSTOREV(fv, 0, sums);
-    const size_t i0 = g * VW;
-    const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
-    for (uint l = 0; l < VW; l++) {
-        OUTT s = sums[l];
-        int fl = !(s != 0) || !isfinite(s);
-        sums[l] = fl ? (OUTT)0 : raw ? (OUTT)1 : (OUTT)1 / s;
-        if (l < nl) flag[i0 + l] = fl;
-    }
-    /* Row by row of the scratch (contiguous), each into its column of the
-     * VW output rows. */
-    const CB_OUTV rs = CB_CAT(vload, VW)(0, sums);
-    __global OUTT *o = out + i0 * nv;
-    for (uint v = 0; v < nv; v++) {
-        VSTOREV(CB_CONVERT_OUTV(wv[v]) * rs, 0, row);
-        for (uint l = 0; l < nl; l++) o[(size_t)l * nv + v] = row[l];
+        /* Normalize and write this work-item's points row-major. The sums are
+         * vector adds in the output precision (fp32 sums of a few hundred
+         * weights would cost ~1e-6 of the point's distance to the centre). */
+        CB_OUTV sv = (CB_OUTV)0;
+        for (uint v = 0; v < nv; v++) sv += CB_CONVERT_OUTV(wv[v]);
+        CB_OUTV fv = sv * CB_CONVERT_OUTV(select(one, zero, bad)); /* bad: 0 */
+        __private OUTT sums[VW], row[VW];
+        VSTOREV(fv, 0, sums);
+        const size_t i0 = g * VW;
+        const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
+        for (uint l = 0; l < VW; l++) {
+            OUTT s = sums[l];
+            int fl = !(s != 0) || !isfinite(s);
+            sums[l] = fl ? (OUTT)0 : raw ? (OUTT)1 : (OUTT)1 / s;
+            if (l < nl) flag[i0 + l] = fl;
+        }
+        /* Row by row of the scratch (contiguous), each into its column of the
+         * VW output rows. */
+        const CB_OUTV rs = CB_CAT(vload, VW)(0, sums);
+        __global OUTT *o = out + i0 * nv;
+        for (uint v = 0; v < nv; v++) {
+            VSTOREV(CB_CONVERT_OUTV(wv[v]) * rs, 0, row);
+            for (uint l = 0; l < nl; l++) o[(size_t)l * nv + v] = row[l];
+        }
     }
 }

@@ -361,11 +361,9 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
      * global buffer of rows x chunk. */
     const size_t srows = 2 * nv + 1 + (green ? 5 : 4) * (size_t)ht[8 * nt];
     const size_t sbytes = srows * cp->vw * rs;
-    const int local_scr = !e->info.is_gpu && sbytes <= e->local_mem;
-    size_t lsz_fixed = local_scr ? 1 : LOCAL_SIZE;
-    if (e->lsz_override && (!local_scr || sbytes * e->lsz_override <= e->local_mem))
-        lsz_fixed = e->lsz_override;
-    const size_t gran = (size_t)cp->vw * lsz_fixed;
+    const int local_scr = !e->info.is_gpu && !e->force_global_scratch && sbytes <= e->local_mem;
+    const size_t lsz_fixed = local_scr ? 1 : LOCAL_SIZE;
+    const size_t gran = (size_t)cp->vw * cp->nb * lsz_fixed;
     size_t max_m = local_scr ? MAX_CHUNK_PTS : CHUNK_BYTES / (srows * rs);
     if (e->info.max_alloc && max_m > e->info.max_alloc / (ncols * os))
         max_m = (size_t)(e->info.max_alloc / (ncols * os));
@@ -466,7 +464,7 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
         cl_uint ucnt = (cl_uint)cnt;
         CB_CL(clSetKernelArg(k, a_cnt, sizeof ucnt, &ucnt));
         CB_CL(clSetKernelArg(k, a_out, sizeof dout, &dout));
-        size_t gsz = mm / cp->vw, lsz = lsz_fixed;
+        size_t gsz = mm / ((size_t)cp->vw * cp->nb), lsz = lsz_fixed;
         /* Finishing around the kernel costs nothing on a CPU device (the
          * map below blocks anyway) and lets benches time the kernel alone. */
         CB_CL(clFinish(e->queue));

@@ -45,6 +45,12 @@ const char *cb_cl_status_name(cl_int st);
 /* Length of the function name in a call's text ("clFoo(a, b)" -> 5). */
 int cb_cl_name_len(const char *call_text);
 
+/* Point vectors per work-item of the bind kernels on CPU devices (CB_NB in
+ * their source; 1 on GPUs). */
+#ifndef CB_BIND_NB
+#define CB_BIND_NB 4
+#endif
+
 /* CB_K_MVC / CB_K_GREEN keep their scratch in local memory, the _G
  * variants in a global buffer (see compose_source in cl_runtime.c). */
 enum { CB_K_MVC, CB_K_GREEN, CB_K_DEFORM, CB_K_FMA, CB_K_COPY, CB_K_MVC_G, CB_K_GREEN_G,
@@ -53,7 +59,8 @@ enum { CB_K_MVC, CB_K_GREEN, CB_K_DEFORM, CB_K_FMA, CB_K_COPY, CB_K_MVC_G, CB_K_
 typedef struct cb_cl_program {
     cl_program prog;
     cl_kernel k[CB_K_COUNT];
-    unsigned vw;         /* points per work-item (explicit vector width) */
+    unsigned vw;         /* points per vector (explicit vector width) */
+    unsigned nb;         /* vectors per bind work-item (CB_NB) */
 } cb_cl_program;
 
 struct cb_cl_engine {
@@ -73,7 +80,9 @@ struct cb_cl_engine {
      * reference or Green's exterior extension), accumulated by cb_bind_cl. */
     char extra_opts[2][256];
     unsigned vw_override[2]; /* 0: the default vector width */
-    unsigned lsz_override;   /* 0: the default bind work-group size */
+    /* Tests: run the bind kernels' global-scratch variants (what GPUs and
+     * cages too large for local memory use) on any device. */
+    int force_global_scratch;
     double kernel_s;
     size_t host_pts;
 };

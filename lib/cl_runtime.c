@@ -296,7 +296,7 @@ const cb_cl_device_info *cb_cl_engine_device(const cb_cl_engine *e)
 /* The program text: a precision prelude, then every kernel file behind a
  * #line directive so that build logs name the file and line. */
 static cb_result compose_source(const cb_cl_engine *e, cb_precision p, unsigned vw,
-                                char **out, cb_error *err)
+                                unsigned nb, char **out, cb_error *err)
 {
     cb_result rc = CB_OK;
     size_t cap = 4096, len = 0;
@@ -311,10 +311,10 @@ static cb_result compose_source(const cb_cl_engine *e, cb_precision p, unsigned 
     len = (size_t)snprintf(s, cap,
                            "%s#define CB_FP64 %d\n#define REAL %s\n#define REALV %s%u\n"
                            "#define MASKV %s%u\n#define VW %u\n#define VLOADV vload%u\n"
-                           "#define VSTOREV vstore%u\n#define OUTT %s\n",
+                           "#define VSTOREV vstore%u\n#define OUTT %s\n#define CB_NB %u\n",
                            out64 ? "#pragma OPENCL EXTENSION cl_khr_fp64 : enable\n" : "",
                            p == CB_PREC_FP64, real, real, vw, mask, vw, vw, vw, vw,
-                           out64 ? "double" : "float");
+                           out64 ? "double" : "float", nb);
     for (const cb_embedded_kernel *k = cb_embedded_kernels; k->name; k++) {
         const char *text = k->text;
         size_t tl;
@@ -450,7 +450,10 @@ cb_result cb_cl_program_get(cb_cl_engine *e, cb_precision p, cb_cl_program **out
      * vectorizing, so a couple of points per work-item is enough. */
     unsigned vw = e->info.is_gpu ? 2 : (p == CB_PREC_FP64 ? 8 : 16);
     if (e->vw_override[p]) vw = e->vw_override[p];
-    rc = compose_source(e, p, vw, &src, err);
+    /* Several vectors per work-item amortize a CPU driver's per-group
+     * start; a GPU wants the work-items instead. */
+    const unsigned nb = e->info.is_gpu ? 1 : CB_BIND_NB;
+    rc = compose_source(e, p, vw, nb, &src, err);
     if (rc != CB_OK) goto cleanup;
     char opts[320];
     snprintf(opts, sizeof opts, "-cl-std=CL1.2 %s", e->extra_opts[p]);
@@ -489,6 +492,7 @@ cb_result cb_cl_program_get(cb_cl_engine *e, cb_precision p, cb_cl_program **out
     }
     cp->prog = prog;
     cp->vw = vw;
+    cp->nb = nb;
     prog = NULL;
     *out = cp;
 cleanup:

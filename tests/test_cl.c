@@ -131,6 +131,31 @@ static void fp64_green_matches_the_reference_on_every_fixture(void **state)
     fixtures_match_reference(CB_METHOD_GREEN);
 }
 
+/* The kernels' global-scratch variants (what GPUs, and cages whose scratch
+ * exceeds local memory, use) against the reference, both precisions, with a
+ * point count that leaves a partial last vector. */
+static void global_scratch_kernels_match_the_reference(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 7), CB_OK);
+    size_t n = 1001;
+    double *pts = make_points(&cage, 700, 301, 0.2, 17);
+    assert_non_null(pts);
+    engine->force_global_scratch = 1;
+    for (int m = 0; m < 2; m++) {
+        cb_method method = m ? CB_METHOD_GREEN : CB_METHOD_MVC;
+        double d64 = max_weight_diff(&cage, pts, n, method, CB_PREC_FP64);
+        double d32 = max_weight_diff(&cage, pts, n, method, CB_PREC_FP32);
+        printf("  global scratch %s: max |w - w_ref| fp64 %.3g, fp32 %.3g\n",
+               cb_method_name(method), d64, d32);
+        assert_true(d64 <= 1e-10);
+        assert_true(d32 <= 1e-3);
+    }
+    engine->force_global_scratch = 0;
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
 static void fp64_matches_the_reference_on_a_50k_point_model(void **state)
 {
     cb_mesh cage;
@@ -493,6 +518,7 @@ int main(void)
         cmocka_unit_test(a_broken_kernel_reports_its_file_and_line),
         cmocka_unit_test(fp64_mvc_matches_the_reference_on_every_fixture),
         cmocka_unit_test(fp64_green_matches_the_reference_on_every_fixture),
+        cmocka_unit_test(global_scratch_kernels_match_the_reference),
         cmocka_unit_test(fp64_matches_the_reference_on_a_50k_point_model),
         cmocka_unit_test(fp32_mvc_reproduces_points_within_bounds),
         cmocka_unit_test(fp32_green_reproduces_points_within_bounds),
