@@ -15,7 +15,10 @@
 /* Defaults; `bench_bind [npts [tris-list [mvc|green]]]`, e.g.
  * `bench_bind 20000 2000 green`, runs a quicker subset. */
 #define NPTS 100000
+/* The reference is timed on the first max(NREF, REF_PAIRS / faces) points
+ * (at least ~0.1 s of work, so small cages are not timed on a few ms). */
 #define NREF 4000
+#define REF_PAIRS 2000000.0
 /* Approximate flops per point-face pair, counted from the kernel sources
  * with asin/atan2/log counted as 20 each. */
 #define FLOPS_MVC 230.0
@@ -144,17 +147,17 @@ int main(int argc, char **argv)
         }
     size_t npts = argc > 1 ? strtoul(argv[1], NULL, 10) : NPTS;
     if (npts < 1) npts = NPTS;
-    size_t nref = npts < NREF ? npts : NREF;
     const char *only_tris = argc > 2 ? argv[2] : "100,500,2000";
     int only_m = argc > 3 ? (strcmp(argv[3], "green") == 0 ? 1 : strcmp(argv[3], "mvc") == 0 ? 0 : -1)
                           : -1;
     double *pts = model_points(npts, 1);
     if (!pts) return 1;
     printf("model: %d points (1%% outside the cage); reference: cb_bind_cpu, 1 thread, fp64,\n"
-           "timed on the first %d points and compared as throughput (pairs = points x faces)\n\n",
-           (int)npts, (int)nref);
+           "timed on the first 'ref pts' points and compared as throughput (pairs = points x\n"
+           "faces)\n\n",
+           (int)npts);
     printf("%-6s %5s %5s | %10s %9s | %-5s %8s %10s %6s %9s %7s %6s %6s %6s\n", "method", "tris",
-           "verts", "ref s/4k", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "kern Mp/s",
+           "verts", "ref pts", "ref Mp/s", "prec", "dev s", "dev Mp/s", "x ref", "kern Mp/s",
            "to host", "% peak", "user s", "sys s");
     const int shapes[3][2] = {{10, 6}, {25, 11}, {50, 21}};
     for (int c = 0; c < 3; c++) {
@@ -169,6 +172,9 @@ int main(int argc, char **argv)
             o.method = mth ? CB_METHOD_GREEN : CB_METHOD_MVC;
             cb_weights w = {0};
             double t0 = cb_cl_now();
+            size_t nref = (size_t)(REF_PAIRS / (double)cage.ntris);
+            if (nref < NREF) nref = NREF;
+            if (nref > npts) nref = npts;
             if (cb_bind_cpu(&cage, pts, nref, &o, &w, &err) != CB_OK) return 1;
             double tref = cb_cl_now() - t0;
             cb_weights_free(&w);
@@ -191,9 +197,9 @@ int main(int argc, char **argv)
                 double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
                 char host[16];
                 snprintf(host, sizeof host, "%.1f%%", 100.0 * (double)e->host_pts / (double)npts);
-                printf("%-6s %5zu %5zu | %10.3f %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%% "
+                printf("%-6s %5zu %5zu | %10zu %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%% "
                        "%6.2f %6.2f\n",
-                       p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, tref,
+                       p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, nref,
                        ref_rate * 1e-6, p ? "fp64" : "fp32", t, rate * 1e-6, rate / ref_rate,
                        krate * 1e-6, host, pk[p] > 0 ? 100 * fl / pk[p] : 0.0, u1 - u0, s1 - s0);
             }
