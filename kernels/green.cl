@@ -30,45 +30,64 @@
 #define CB_GCAT(a, b) CB_GCAT2(a, b)
 #define CB_GOUTV CB_GCAT(OUTT, VW)
 #if CB_FP64
+#define CB_AS_INTV CB_GCAT(as_long, VW)
+#define CB_AS_REALV CB_GCAT(as_double, VW)
+#define CB_CONVERT_REALV CB_GCAT(convert_double, VW)
+#define CB_MANT_BITS 52
+#define CB_MANT_MASK 0x000fffffffffffffL
+#define CB_ONE_BITS 0x3ff0000000000000L
+#else
+#define CB_AS_INTV CB_GCAT(as_int, VW)
+#define CB_AS_REALV CB_GCAT(as_float, VW)
+#define CB_CONVERT_REALV CB_GCAT(convert_float, VW)
+#define CB_MANT_BITS 23
+#define CB_MANT_MASK 0x007fffff
+#define CB_ONE_BITS 0x3f800000
+#endif
 /* log(n / d) for n, d > 0 normal, one division: the exponents are split off
  * by bit operations, the mantissa ratio brought into [1/sqrt 2, sqrt 2] by
  * halving or doubling n's, and log r = 2 atanh s, s = (r - 1) / (r + 1) =
- * (mn - md) / (mn + md), |s| <= 0.172, from its series (terms to s^19:
- * truncation < 1e-17 relative). Replaces the builtin log and the division
- * before it. */
+ * (mn - md) / (mn + md), |s| <= 0.172, from its series: terms to s^19 in
+ * fp64 (truncation < 1e-17 relative), to s^9 in fp32 (< 3e-9). Replaces
+ * the builtin log and the division before it. */
 inline REALV cb_logq(REALV n, REALV d)
 {
-    MASKV bn = CB_GCAT(as_long, VW)(n), bd = CB_GCAT(as_long, VW)(d);
-    const MASKV mant = (MASKV)0x000fffffffffffffL, one_e = (MASKV)0x3ff0000000000000L;
-    MASKV ei = (bn >> 52) - (bd >> 52);
-    REALV mn = CB_GCAT(as_double, VW)((bn & mant) | one_e);
-    REALV md = CB_GCAT(as_double, VW)((bd & mant) | one_e);
-    const REAL r2 = 1.41421356237309504880;
+    MASKV bn = CB_AS_INTV(n), bd = CB_AS_INTV(d);
+    const MASKV mant = (MASKV)CB_MANT_MASK, one_e = (MASKV)CB_ONE_BITS;
+    MASKV ei = (bn >> CB_MANT_BITS) - (bd >> CB_MANT_BITS);
+    REALV mn = CB_AS_REALV((bn & mant) | one_e);
+    REALV md = CB_AS_REALV((bd & mant) | one_e);
+    const REAL r2 = (REAL)1.41421356237309504880;
     MASKV hi = mn > md * r2, lo = mn * r2 < md;
     mn = select(mn, mn * (REAL)0.5, hi);
     mn = select(mn, mn + mn, lo);
     ei = ei - hi + lo; /* masks are -1 where true */
     REALV s = (mn - md) / (mn + md), z = s * s;
-    REALV y = (REALV)(1.0 / 19);
-    y = fma(y, z, (REALV)(1.0 / 17));
-    y = fma(y, z, (REALV)(1.0 / 15));
-    y = fma(y, z, (REALV)(1.0 / 13));
-    y = fma(y, z, (REALV)(1.0 / 11));
-    y = fma(y, z, (REALV)(1.0 / 9));
-    y = fma(y, z, (REALV)(1.0 / 7));
-    y = fma(y, z, (REALV)(1.0 / 5));
-    y = fma(y, z, (REALV)(1.0 / 3));
+#if CB_FP64
+    REALV y = (REALV)((REAL)1 / 19);
+    y = fma(y, z, (REALV)((REAL)1 / 17));
+    y = fma(y, z, (REALV)((REAL)1 / 15));
+    y = fma(y, z, (REALV)((REAL)1 / 13));
+    y = fma(y, z, (REALV)((REAL)1 / 11));
+    y = fma(y, z, (REALV)((REAL)1 / 9));
+#else
+    REALV y = (REALV)((REAL)1 / 9);
+#endif
+    y = fma(y, z, (REALV)((REAL)1 / 7));
+    y = fma(y, z, (REALV)((REAL)1 / 5));
+    y = fma(y, z, (REALV)((REAL)1 / 3));
     REALV s2 = s + s;
     y = fma(s2 * z, y, s2);
-    return fma(CB_GCAT(convert_double, VW)(ei), (REALV)0.69314718055994530942, y);
+    return fma(CB_CONVERT_REALV(ei), (REALV)(REAL)0.69314718055994530942, y);
 }
 /* atan2(y, x) with one division: a = min(|x|, |y|), b = max; the angle of
  * a / b in [0, pi/4] is split into 4 pieces around theta_i = (2i + 1) pi / 32
  * (chosen by comparing a with b tan(i pi / 16)), and
  * atan(a / b) = theta_i + atan t, t = (a - c b) / (b + c a), c = tan theta_i,
- * |t| <= tan(pi / 32) = 0.0985: series to t^17 (truncation < 1e-18). Then
- * the octant and quadrant by symmetry. (0, 0) gives NaN (the builtin 0);
- * such a point sits on the cage surface and is flagged anyway. */
+ * |t| <= tan(pi / 32) = 0.0985: series to t^17 in fp64 (truncation
+ * < 1e-18), to t^7 in fp32 (< 2e-10). Then the octant and quadrant by
+ * symmetry. (0, 0) gives NaN (the builtin 0); such a point sits on the cage
+ * surface and is flagged anyway. */
 inline REALV cb_atan2(REALV y, REALV x)
 {
     REALV ax = fabs(x), ay = fabs(y);
@@ -76,72 +95,26 @@ inline REALV cb_atan2(REALV y, REALV x)
     MASKV s1 = a > b * (REAL)0.19891236737965800691;
     MASKV s2 = a > b * (REAL)0.41421356237309504880;
     MASKV s3 = a > b * (REAL)0.66817863791929891999;
-    REALV c = select(select(select((REALV)0.098491403357164253078,
-                                   (REALV)0.30334668360734239167, s1),
-                            (REALV)0.53451113595079154195, s2),
-                     (REALV)0.82067879082866033342, s3);
+    REALV c = select(select(select((REALV)(REAL)0.098491403357164253078,
+                                   (REALV)(REAL)0.30334668360734239167, s1),
+                            (REALV)(REAL)0.53451113595079154195, s2),
+                     (REALV)(REAL)0.82067879082866033342, s3);
     REALV th = select(select(select((REALV)(CB_PI / 32), (REALV)(3 * CB_PI / 32), s1),
                              (REALV)(5 * CB_PI / 32), s2),
                       (REALV)(7 * CB_PI / 32), s3);
     REALV t = (a - c * b) / fma(c, a, b), z = t * t;
-    REALV p = (REALV)(-1.0 / 17);
-    p = fma(p, z, (REALV)(1.0 / 15));
-    p = fma(p, z, (REALV)(-1.0 / 13));
-    p = fma(p, z, (REALV)(1.0 / 11));
-    p = fma(p, z, (REALV)(-1.0 / 9));
-    p = fma(p, z, (REALV)(1.0 / 7));
-    p = fma(p, z, (REALV)(-1.0 / 5));
-    p = fma(p, z, (REALV)(1.0 / 3));
-    REALV r = th + fma(-t * z, p, t);
-    r = select(r, (REALV)(CB_PI / 2) - r, ay > ax);
-    r = select(r, (REALV)CB_PI - r, x < (REALV)0);
-    return copysign(r, y);
-}
-#define CB_LOGQ(n, d) cb_logq(n, d)
-#define CB_ATAN2(y, x) cb_atan2(y, x)
+#if CB_FP64
+    REALV p = (REALV)((REAL)-1 / 17);
+    p = fma(p, z, (REALV)((REAL)1 / 15));
+    p = fma(p, z, (REALV)((REAL)-1 / 13));
+    p = fma(p, z, (REALV)((REAL)1 / 11));
+    p = fma(p, z, (REALV)((REAL)-1 / 9));
+    p = fma(p, z, (REALV)((REAL)1 / 7));
 #else
-/* fp32: the same two functions with float bit layouts and shorter series:
- * log's to s^9 (|s| <= 0.172, truncation < 3e-9 relative), atan's to t^7
- * (truncation < 2e-10), both below float's rounding. The builtin atan2 and
- * a log of n / d cost 2x more per pair (bench_bind, 2000 faces). */
-inline REALV cb_logq(REALV n, REALV d)
-{
-    MASKV bn = CB_GCAT(as_int, VW)(n), bd = CB_GCAT(as_int, VW)(d);
-    const MASKV mant = (MASKV)0x007fffff, one_e = (MASKV)0x3f800000;
-    MASKV ei = (bn >> 23) - (bd >> 23);
-    REALV mn = CB_GCAT(as_float, VW)((bn & mant) | one_e);
-    REALV md = CB_GCAT(as_float, VW)((bd & mant) | one_e);
-    const REAL r2 = 1.41421356f;
-    MASKV hi = mn > md * r2, lo = mn * r2 < md;
-    mn = select(mn, mn * 0.5f, hi);
-    mn = select(mn, mn + mn, lo);
-    ei = ei - hi + lo;
-    REALV s = (mn - md) / (mn + md), z = s * s;
-    REALV y = (REALV)(1.0f / 9);
-    y = fma(y, z, (REALV)(1.0f / 7));
-    y = fma(y, z, (REALV)(1.0f / 5));
-    y = fma(y, z, (REALV)(1.0f / 3));
-    REALV s2 = s + s;
-    y = fma(s2 * z, y, s2);
-    return fma(CB_GCAT(convert_float, VW)(ei), (REALV)0.693147181f, y);
-}
-inline REALV cb_atan2(REALV y, REALV x)
-{
-    REALV ax = fabs(x), ay = fabs(y);
-    REALV a = min(ax, ay), b = max(ax, ay);
-    MASKV s1 = a > b * 0.198912367f;
-    MASKV s2 = a > b * 0.414213562f;
-    MASKV s3 = a > b * 0.668178638f;
-    REALV c = select(select(select((REALV)0.0984914034f, (REALV)0.303346684f, s1),
-                            (REALV)0.534511136f, s2),
-                     (REALV)0.820678791f, s3);
-    REALV th = select(select(select((REALV)(CB_PI / 32), (REALV)(3 * CB_PI / 32), s1),
-                             (REALV)(5 * CB_PI / 32), s2),
-                      (REALV)(7 * CB_PI / 32), s3);
-    REALV t = (a - c * b) / fma(c, a, b), z = t * t;
-    REALV p = (REALV)(1.0f / 7);
-    p = fma(p, z, (REALV)(-1.0f / 5));
-    p = fma(p, z, (REALV)(1.0f / 3));
+    REALV p = (REALV)((REAL)1 / 7);
+#endif
+    p = fma(p, z, (REALV)((REAL)-1 / 5));
+    p = fma(p, z, (REALV)((REAL)1 / 3));
     REALV r = th + fma(-t * z, p, t);
     r = select(r, (REALV)(CB_PI / 2) - r, ay > ax);
     r = select(r, (REALV)CB_PI - r, x < (REALV)0);
@@ -149,7 +122,6 @@ inline REALV cb_atan2(REALV y, REALV x)
 }
 #define CB_LOGQ(n, d) cb_logq(n, d)
 #define CB_ATAN2(y, x) cb_atan2(y, x)
-#endif
 #endif
 
 __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, uint nt,
