@@ -182,6 +182,8 @@ int main(int argc, char **argv)
             for (int p = 0; p < 1 + has64; p++) {
                 e->kernel_s = 0;
                 e->host_pts = 0;
+                /* As the CLI (f32 files) and the server keep fp32 binds. */
+                o.storage = p == CB_PREC_FP32 ? CB_DTYPE_F32 : CB_DTYPE_F64;
                 double u0, s0, u1, s1;
                 cpu_times(&u0, &s0);
                 t0 = cb_cl_now();
@@ -210,7 +212,8 @@ int main(int argc, char **argv)
     printf("'to host': points the kernels flag for the host (the fp64 reference, or\n"
            "Green's exterior extension); included in 'dev s'. %% peak assumes %.0f (MVC)\n"
            "/ %.0f (Green) flops per pair. 'user s', 'sys s': CPU time of all the\n"
-           "device's threads; 'sys' is mostly first-touch faults of the output pages.\n",
+           "device's threads; 'sys' is mostly first-touch faults of the output pages.\n"
+           "fp32 binds store floats (CB_DTYPE_F32), fp64 binds doubles.\n",
            FLOPS_MVC, FLOPS_GREEN);
     free(pts);
     cb_cl_engine_free(e);

@@ -260,6 +260,8 @@ int cmd_bind(int argc, char **argv)
     cb_bind_options bo = {0};
     bo.method = method;
     bo.progress = cli_progress;
+    /* An fp32 bind written as f32 never needs its weights as doubles. */
+    bo.storage = dtype;
     cb_harmonic_report hrep = {0};
     cb_imvc_report irep = {0};
     double t0 = cli_now();
@@ -306,8 +308,7 @@ int cmd_bind(int argc, char **argv)
     char params[512];
     method_params_json(method, &mp, params, sizeof params);
     if (out) {
-        size_t shape[2] = {w.npoints, w.ncols};
-        if (!mp.sparse) r = cb_npy_write(out, dtype, w.w, shape, 2, &err);
+        if (!mp.sparse) r = cb_npy_write_weights(out, dtype, &w, &err);
         if (!r) {
             cb_binding_meta meta = {0};
             meta.method = method;

@@ -20,15 +20,17 @@
  * through REALV pointers, one division per edge instead of two, log and
  * atan2 as one-division polynomials in both precisions (the fp32 builtins
  * took 1.2-1.5x the CPU time per pair) and CB_NB vectors of points per
- * work-item. Most of what is left on a CPU device is writing the (nv + nt)-wide double rows:
- * the first touch of their fresh pages is about as much CPU time again as
- * the arithmetic (bench_bind's 'sys s'). */
+ * work-item. Most of what is left on a CPU device is writing the (nv + nt)-wide
+ * rows: the first touch of their fresh pages is about as much CPU time again
+ * as the arithmetic with double rows (bench_bind's 'sys s'), half that with
+ * the float rows of an fp32 bind stored as CB_DTYPE_F32. */
 
 #ifndef CB_GREEN_HELPERS
 #define CB_GREEN_HELPERS
 #define CB_GCAT2(a, b) a##b
 #define CB_GCAT(a, b) CB_GCAT2(a, b)
 #define CB_GOUTV CB_GCAT(OUTT, VW)
+#define CB_GACCV CB_GCAT(ACCT, VW)
 #if CB_FP64
 #define CB_AS_INTV CB_GCAT(as_long, VW)
 #define CB_AS_REALV CB_GCAT(as_double, VW)
@@ -145,7 +147,7 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
         const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
         __global OUTT *o = out + i0 * ncols;
         __private OUTT row[VW];
-        CB_GOUTV all = (CB_GOUTV)0;
+        CB_GACCV all = (CB_GACCV)0;
         MASKV bad = (MASKV)0;
         const REALV one = (REALV)1, zero = (REALV)0;
         const REAL inv4pi = (REAL)0.25 / CB_PI;
@@ -224,27 +226,25 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                 wv[iv[k]] += (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a;
             }
             /* psi_t has this triangle alone: straight into the output rows. */
-            CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(psi);
-            all += c;
-            VSTOREV(c, 0, row);
+            all += CB_GCAT(convert_, CB_GACCV)(psi);
+            VSTOREV(CB_GCAT(convert_, CB_GOUTV)(psi), 0, row);
             for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + nv + t] = row[l];
         }
         /* Row by row of the scratch (contiguous), each into its column of the
          * VW output rows; the sums as vector adds. */
-        CB_GOUTV wn = (CB_GOUTV)0;
+        CB_GACCV wn = (CB_GACCV)0;
         for (size_t v = 0; v < nv; v++) {
-            CB_GOUTV c = CB_GCAT(convert_, CB_GOUTV)(wv[v]);
-            wn += c;
-            VSTOREV(c, 0, row);
+            wn += CB_GCAT(convert_, CB_GACCV)(wv[v]);
+            VSTOREV(CB_GCAT(convert_, CB_GOUTV)(wv[v]), 0, row);
             for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + v] = row[l];
         }
-        __private OUTT swn[VW], sall[VW];
+        __private ACCT swn[VW], sall[VW];
         VSTOREV(wn, 0, swn);
         VSTOREV(all, 0, sall);
         VSTOREV(select(zero, one, bad), 0, fb);
         for (uint l = 0; l < nl; l++) {
             int fl = fb[l] != (REAL)0 || !isfinite(swn[l]) || !isfinite(sall[l]);
-            flag[i0 + l] = fl ? 1 : swn[l] < (OUTT)0.5 ? 2 : 0;
+            flag[i0 + l] = fl ? 1 : swn[l] < (ACCT)0.5 ? 2 : 0;
         }
     }
 }

@@ -49,6 +49,8 @@
 #define CB_CAT(a, b) CB_CAT2(a, b)
 #define CB_OUTV CB_CAT(OUTT, VW)
 #define CB_CONVERT_OUTV CB_CAT(convert_, CB_OUTV)
+#define CB_ACCV CB_CAT(ACCT, VW)
+#define CB_CONVERT_ACCV CB_CAT(convert_, CB_ACCV)
 /* theta / sin theta as a function of c = cos theta in [0, 1]:
  * acos(c) / sqrt(1 - c^2), analytic there (1 at c = 1, pi/2 at 0), from
  * its Chebyshev fit in Horner form: degree 9 in fp32 (fit error 2e-8,
@@ -197,28 +199,30 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
                 wv[iv[k]] += (mx * Xx[k] + my * Xy[k] + mz * Xz[k]) * inv;
         }
 
-        /* Normalize and write this work-item's points row-major. The sums are
-         * vector adds in the output precision (fp32 sums of a few hundred
-         * weights would cost ~1e-6 of the point's distance to the centre). */
-        CB_OUTV sv = (CB_OUTV)0;
-        for (uint v = 0; v < nv; v++) sv += CB_CONVERT_OUTV(wv[v]);
-        CB_OUTV fv = sv * CB_CONVERT_OUTV(select(one, zero, bad)); /* bad: 0 */
-        __private OUTT sums[VW], row[VW];
+        /* Normalize and write this work-item's points row-major. The sums and
+         * the scaling are vector operations in ACCT, double where the device
+         * has it (fp32 sums of a few hundred weights would cost ~1e-6 of the
+         * point's distance to the centre). */
+        CB_ACCV sv = (CB_ACCV)0;
+        for (uint v = 0; v < nv; v++) sv += CB_CONVERT_ACCV(wv[v]);
+        CB_ACCV fv = sv * CB_CONVERT_ACCV(select(one, zero, bad)); /* bad: 0 */
+        __private ACCT sums[VW];
+        __private OUTT row[VW];
         VSTOREV(fv, 0, sums);
         const size_t i0 = g * VW;
         const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
         for (uint l = 0; l < VW; l++) {
-            OUTT s = sums[l];
+            ACCT s = sums[l];
             int fl = !(s != 0) || !isfinite(s);
-            sums[l] = fl ? (OUTT)0 : raw ? (OUTT)1 : (OUTT)1 / s;
+            sums[l] = fl ? (ACCT)0 : raw ? (ACCT)1 : (ACCT)1 / s;
             if (l < nl) flag[i0 + l] = fl;
         }
         /* Row by row of the scratch (contiguous), each into its column of the
          * VW output rows. */
-        const CB_OUTV rs = CB_CAT(vload, VW)(0, sums);
+        const CB_ACCV rs = CB_CAT(vload, VW)(0, sums);
         __global OUTT *o = out + i0 * nv;
         for (uint v = 0; v < nv; v++) {
-            VSTOREV(CB_CONVERT_OUTV(wv[v]) * rs, 0, row);
+            VSTOREV(CB_CONVERT_OUTV(CB_CONVERT_ACCV(wv[v]) * rs), 0, row);
             for (uint l = 0; l < nl; l++) o[(size_t)l * nv + v] = row[l];
         }
     }

@@ -1,8 +1,9 @@
 /* Binding on an OpenCL device: MVC (Ju et al. 2005) and Green coordinates
  * (Lipman et al. 2008) for chunks of points. The kernels write the final
- * row-major double rows of cb_weights themselves (normalized for MVC), into
- * a CL_MEM_USE_HOST_PTR buffer over out->w, so on a CPU device nothing is
- * copied or transposed by the host (that took 40-50% of each chunk). They
+ * row-major rows of cb_weights themselves (normalized for MVC), into a
+ * CL_MEM_USE_HOST_PTR buffer over out->w (fp64) or out->wf (fp32 stored as
+ * floats), so on a CPU device nothing is copied or transposed by the host
+ * (that took 40-50% of each chunk). They
  * handle the regular case only; every point they flag (near a cage vertex,
  * edge or face, with thresholds that depend on the precision) goes through
  * the fp64 reference, cb_bind_cpu, so the special cases have one
@@ -82,9 +83,15 @@ static cb_result fallback(const cb_mesh *cage, const double *pts, const size_t *
         cb_weights w = {0};
         rc = cb_bind_cpu(cage, sub, n, &o, &w, err);
         if (rc != CB_OK) break;
-        for (size_t i = 0; i < n; i++)
-            memcpy(out->w + idx[b + i] * out->ncols, w.w + i * w.ncols,
-                   out->ncols * sizeof *out->w);
+        for (size_t i = 0; i < n; i++) {
+            const double *src = w.w + i * w.ncols;
+            if (out->dtype == CB_DTYPE_F32) {
+                float *dst = out->wf + idx[b + i] * out->ncols;
+                for (size_t j = 0; j < out->ncols; j++) dst[j] = (float)src[j];
+            } else {
+                memcpy(out->w + idx[b + i] * out->ncols, src, out->ncols * sizeof *out->w);
+            }
+        }
         cb_weights_free(&w);
         *done += n;
         if (opt->progress && opt->progress(opt->progress_user, stage, *done, total)) {
@@ -266,12 +273,18 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
     if (rc != CB_OK) return rc;
 
     const int green = opt->method == CB_METHOD_GREEN;
-    const int fp64 = prec == CB_PREC_FP64, out64 = e->info.fp64;
-    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = out64 ? 8 : 4;
+    /* The kernels write REAL rows. They go straight into out when its
+     * storage has the kernel's precision (fp64, or fp32 stored as
+     * CB_DTYPE_F32), else through a float staging area converted below. */
+    const int fp64 = prec == CB_PREC_FP64;
+    const int store32 = !fp64 && opt->storage == CB_DTYPE_F32;
+    const int direct = fp64 || store32;
+    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = rs;
     const size_t nv = cage->nverts, nt = cage->ntris;
     const size_t ncols = nv + (green ? nt : 0);
     const char *stage = green ? "green" : "mvc";
-    rc = cb_weights_alloc(out, opt->method, npts, nv, green ? nt : 0);
+    rc = cb_weights_alloc_as(out, opt->method, npts, nv, green ? nt : 0,
+                             store32 ? CB_DTYPE_F32 : CB_DTYPE_F64);
     if (rc != CB_OK) {
         memset(out, 0, sizeof *out);
         return cb_fail(err, rc, "", 0, -1, "bind: out of memory for %zu x %zu weights", npts,
@@ -394,8 +407,8 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
         CB_CL_ST(st, "clCreateBuffer");
     }
     stage_pts = cb_alloc_array(3 * max_m, rs);
-    host_out = out64 ? NULL : cb_alloc_array(max_m * ncols, os);
-    if (!stage_pts || (!out64 && !host_out)) {
+    host_out = direct ? NULL : cb_alloc_array(max_m * ncols, os);
+    if (!stage_pts || (!direct && !host_out)) {
         rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
         goto cleanup;
     }
@@ -448,18 +461,18 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
                                    (char *)stage_pts + mm * rs, 0, NULL, NULL));
         CB_CL(clEnqueueWriteBuffer(e->queue, dpz, CL_FALSE, 0, mm * rs,
                                    (char *)stage_pts + 2 * mm * rs, 0, NULL, NULL));
-        /* The kernel writes the chunk's rows in place: out->w itself on a
-         * device with doubles (zero-copy on CPU devices), else a float
-         * staging area converted below. On a CPU device the kernel's time
-         * then includes the first-touch faults of out->w's fresh pages
-         * (~1.8 GB/s per core measured; 2.4 GB for Green, 2000 faces, 100k
-         * points, as long as the arithmetic, and slower still when the
-         * VM's host must back the pages). Tried, no gain: MADV_HUGEPAGE
+        /* The kernel writes the chunk's rows in place: out's own rows when
+         * direct (zero-copy on CPU devices), else the float staging area.
+         * On a CPU device the kernel's time then includes the first-touch
+         * faults of out's fresh pages (~1.8 GB/s per core measured; 2.4 GB
+         * of doubles for Green, 2000 faces, 100k points, as long as the
+         * arithmetic, and slower still when the VM's host must back the
+         * pages); float storage halves them. Tried, no gain: MADV_HUGEPAGE
          * (faults wait for compaction) and prefaulting the next chunk with
          * MADV_POPULATE_WRITE while the kernel runs. */
-        double *dst = out->w + done * ncols;
+        void *dst = store32 ? (void *)(out->wf + done * ncols) : (void *)(out->w + done * ncols);
         dout = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR, cnt * ncols * os,
-                              out64 ? (void *)dst : host_out, &st);
+                              direct ? dst : host_out, &st);
         CB_CL_ST(st, "clCreateBuffer");
         cl_uint ucnt = (cl_uint)cnt;
         CB_CL(clSetKernelArg(k, a_cnt, sizeof ucnt, &ucnt));
@@ -476,8 +489,9 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
                                     NULL, NULL, &st);
         CB_CL_ST(st, "clEnqueueMapBuffer");
         mapped_obj = dout;
-        if (!out64)
-            for (size_t i = 0; i < cnt * ncols; i++) dst[i] = (double)((const float *)mapped)[i];
+        if (!direct)
+            for (size_t i = 0; i < cnt * ncols; i++)
+                ((double *)dst)[i] = (double)((const float *)mapped)[i];
         CB_CL(clEnqueueUnmapMemObject(e->queue, dout, mapped, 0, NULL, NULL));
         mapped = NULL;
         mapped = clEnqueueMapBuffer(e->queue, dflag, CL_TRUE, CL_MAP_READ, 0, cnt * sizeof(cl_int),
@@ -512,8 +526,25 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
         }
     }
     e->host_pts += nflag + nout;
-    for (size_t i = 0; i < nout; i++)
-        green_extend(cage, normals, pts + 3 * outside[i], tol, out->w + outside[i] * ncols);
+    if (store32 && nout) {
+        /* Extended in double, rounded once: the same floats as the doubles
+         * of a CB_DTYPE_F64 bind would round to. */
+        double *row = cb_alloc_array(ncols, sizeof *row);
+        if (!row) {
+            rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "bind: out of memory");
+            goto cleanup;
+        }
+        for (size_t i = 0; i < nout; i++) {
+            float *dst = out->wf + outside[i] * ncols;
+            for (size_t j = 0; j < ncols; j++) row[j] = dst[j];
+            green_extend(cage, normals, pts + 3 * outside[i], tol, row);
+            for (size_t j = 0; j < ncols; j++) dst[j] = (float)row[j];
+        }
+        free(row);
+    } else {
+        for (size_t i = 0; i < nout; i++)
+            green_extend(cage, normals, pts + 3 * outside[i], tol, out->w + outside[i] * ncols);
+    }
     if (raw_flag) {
         memset(raw_flag, 0, npts);
         for (size_t i = 0; i < nflag; i++) raw_flag[flagged[i]] = 1;
@@ -561,9 +592,15 @@ cb_result cb_cl_mvc_unnormalized(cb_cl_engine *e, const cb_mesh *cage, const dou
     cb_bind_options o = {0};
     o.method = CB_METHOD_MVC;
     o.tol_rel = tol_rel;
+    o.storage = CB_DTYPE_F32; /* fp32: no double staging (fp64 ignores it) */
     cb_weights tmp = {0};
     cb_result rc = bind_run(e, cage, pts, npts, &o, prec, flag, &tmp, err);
-    if (rc == CB_OK && npts) memcpy(w, tmp.w, npts * tmp.ncols * sizeof *w);
+    if (rc == CB_OK && npts) {
+        if (tmp.dtype == CB_DTYPE_F32)
+            for (size_t i = 0; i < npts * tmp.ncols; i++) w[i] = tmp.wf[i];
+        else
+            memcpy(w, tmp.w, npts * tmp.ncols * sizeof *w);
+    }
     cb_weights_free(&tmp);
     return rc;
 }

@@ -176,6 +176,7 @@ cb_result cb_cl_deform_select(cb_cl_engine *e, const cb_weights *w, const cb_mes
     CB_CL(clSetKernelArg(kd, 4, sizeof unf, &unf));
     CB_CL(clSetKernelArg(kd, 5, sizeof dout, &dout));
 
+    const int f32 = w->dtype == CB_DTYPE_F32;
     for (size_t p0 = 0; p0 < n; p0 += m) {
         size_t cnt = n - p0 < m ? n - p0 : m, np = round_up(cnt, vw);
         /* W chunk, transposed to column-major so the kernel reads vectors. */
@@ -187,15 +188,16 @@ cb_result cb_cl_deform_select(cb_cl_engine *e, const cb_weights *w, const cb_mes
             size_t i1 = i0 + 16 < np ? i0 + 16 : np;
             for (size_t j = 0; j < k; j++)
                 for (size_t i = i0; i < i1; i++) {
-                    double v = i < cnt ? w->w[(p0 + i) * k + j] : 0.0;
+                    size_t at = (p0 + i) * k + j;
+                    double v = i >= cnt ? 0.0 : f32 ? (double)w->wf[at] : w->w[at];
                     if (fp64) ((double *)mapped)[j * np + i] = v;
                     else ((float *)mapped)[j * np + i] = (float)v;
                 }
         }
         for (size_t i = 0; i < cnt; i++) {
-            const double *row = w->w + (p0 + i) * k;
+            size_t at = (p0 + i) * k;
             double sum = 0;
-            for (size_t j = 0; j < w->nphi; j++) sum += row[j];
+            for (size_t j = 0; j < w->nphi; j++) sum += f32 ? (double)w->wf[at + j] : w->w[at + j];
             rowsum[i] = sum;
         }
         CB_CL(clEnqueueUnmapMemObject(e->queue, dw, mapped, 0, NULL, NULL));

@@ -10,6 +10,8 @@
  * taken in row blocks of W so that the N x 3F result never exists in full:
  * each block is scattered into out (frame-major, F x N x 3) while it is hot
  * in cache. A single frame needs no scatter: dgemm writes straight into out.
+ * Float weights (CB_DTYPE_F32) are widened to double block by block, so the
+ * product is the same as on the same weights held as doubles.
  */
 #include "internal.h"
 
@@ -20,6 +22,8 @@
 /* Result doubles per row block: big enough for dgemm to run at full speed,
  * small enough (2 MiB) to stay in cache for the scatter. */
 #define BLOCK_DOUBLES (1u << 18)
+/* Float weights widened per row block: 1 MiB of doubles. */
+#define WBLOCK_DOUBLES (1u << 17)
 
 static int is_green(const cb_weights *w)
 {
@@ -53,7 +57,7 @@ static cb_result check_args(const cb_weights *w, const cb_mesh *cage,
         return cb_fail(err, CB_ERR_MISMATCH, "", 0, -1,
                        "deform: weights have %zu columns, expected %zu + %zu",
                        w->ncols, w->nphi, w->npsi);
-    if (w->npoints && w->ncols && !w->w)
+    if (w->npoints && w->ncols && !cb_weights_have_data(w))
         return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "deform: weights have no data");
     if (displacement && w->npoints && !rest_pts)
         return cb_fail(err, CB_ERR_INVALID, "", 0, -1,
@@ -141,7 +145,7 @@ cb_result cb_deform(const cb_weights *w, const cb_mesh *rest_cage,
         n > (size_t)-1 / ld)
         return cb_fail(err, CB_ERR_LIMIT, "", 0, -1, "deform: too many frames");
 
-    double *b = NULL, *tmp = NULL;
+    double *b = NULL, *tmp = NULL, *wbuf = NULL;
     b = cb_alloc_array(k * ld, sizeof *b);
     if (!b) {
         rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1,
@@ -151,24 +155,41 @@ cb_result cb_deform(const cb_weights *w, const cb_mesh *rest_cage,
     rc = build_rhs(w, rest_cage, deformed, nframes, displacement, b, err);
     if (rc != CB_OK) goto cleanup;
 
+    const int f32 = w->dtype == CB_DTYPE_F32;
     if (k == 0) {
         memset(out, 0, n * ld * sizeof *out);
-    } else if (nframes == 1) {
+    } else if (nframes == 1 && !f32) {
         cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, (int)n, 3, (int)k,
                     1.0, w->w, (int)k, b, 3, 0.0, out, 3);
     } else {
-        size_t rows = BLOCK_DOUBLES / ld;
+        /* Row blocks: the result block stays in cache for the scatter, and
+         * float weights are widened block by block (WBLOCK_DOUBLES) so the
+         * product is the same dgemm as on double weights. */
+        size_t rows = nframes == 1 ? n : BLOCK_DOUBLES / ld;
+        if (f32 && rows > WBLOCK_DOUBLES / k) rows = WBLOCK_DOUBLES / k;
         if (rows < 64) rows = 64;
         if (rows > n) rows = n;
-        tmp = cb_alloc_array(rows * ld, sizeof *tmp);
-        if (!tmp) {
+        tmp = nframes > 1 ? cb_alloc_array(rows * ld, sizeof *tmp) : NULL;
+        wbuf = f32 ? cb_alloc_array(rows * k, sizeof *wbuf) : NULL;
+        if ((nframes > 1 && !tmp) || (f32 && !wbuf)) {
             rc = cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "deform: out of memory");
             goto cleanup;
         }
         for (size_t r0 = 0; r0 < n; r0 += rows) {
             size_t m = n - r0 < rows ? n - r0 : rows;
+            const double *wb = w->w + r0 * k;
+            if (f32) {
+                const float *src = w->wf + r0 * k;
+                for (size_t i = 0; i < m * k; i++) wbuf[i] = src[i];
+                wb = wbuf;
+            }
+            if (nframes == 1) {
+                cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, (int)m, 3, (int)k, 1.0,
+                            wb, (int)k, b, 3, 0.0, out + 3 * r0, 3);
+                continue;
+            }
             cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, (int)m,
-                        (int)ld, (int)k, 1.0, w->w + r0 * k, (int)k, b, (int)ld,
+                        (int)ld, (int)k, 1.0, wb, (int)k, b, (int)ld,
                         0.0, tmp, (int)ld);
             for (size_t f = 0; f < nframes; f++) {
                 double *dst = out + (f * n + r0) * 3;
@@ -190,5 +211,6 @@ cb_result cb_deform(const cb_weights *w, const cb_mesh *rest_cage,
 cleanup:
     free(b);
     free(tmp);
+    free(wbuf);
     return rc;
 }

@@ -90,14 +90,20 @@ cb_method cb_method_from_name(const char *s)
     return CB_METHOD_NONE;
 }
 
-cb_result cb_weights_alloc(cb_weights *w, cb_method m, size_t npoints,
-                           size_t nphi, size_t npsi)
+cb_result cb_weights_alloc_as(cb_weights *w, cb_method m, size_t npoints,
+                              size_t nphi, size_t npsi, cb_dtype dt)
 {
     memset(w, 0, sizeof *w);
     size_t ncols = nphi + npsi;
     if (ncols && npoints > (size_t)-1 / ncols) return CB_ERR_NOMEM;
-    w->w = cb_alloc_array(npoints * ncols, sizeof *w->w);
-    if (!w->w) return CB_ERR_NOMEM;
+    if (dt == CB_DTYPE_F32) {
+        w->wf = cb_alloc_array(npoints * ncols, sizeof *w->wf);
+        if (!w->wf) return CB_ERR_NOMEM;
+    } else {
+        w->w = cb_alloc_array(npoints * ncols, sizeof *w->w);
+        if (!w->w) return CB_ERR_NOMEM;
+    }
+    w->dtype = dt == CB_DTYPE_F32 ? CB_DTYPE_F32 : CB_DTYPE_F64;
     w->method = m;
     w->npoints = npoints;
     w->ncols = ncols;
@@ -106,9 +112,29 @@ cb_result cb_weights_alloc(cb_weights *w, cb_method m, size_t npoints,
     return CB_OK;
 }
 
+cb_result cb_weights_alloc(cb_weights *w, cb_method m, size_t npoints,
+                           size_t nphi, size_t npsi)
+{
+    return cb_weights_alloc_as(w, m, npoints, nphi, npsi, CB_DTYPE_F64);
+}
+
+const double *cb_weights_row(const cb_weights *w, size_t r, double *buf)
+{
+    if (w->dtype != CB_DTYPE_F32) return w->w + r * w->ncols;
+    const float *src = w->wf + r * w->ncols;
+    for (size_t j = 0; j < w->ncols; j++) buf[j] = src[j];
+    return buf;
+}
+
+int cb_weights_have_data(const cb_weights *w)
+{
+    return w->dtype == CB_DTYPE_F32 ? w->wf != NULL : w->w != NULL;
+}
+
 void cb_weights_free(cb_weights *w)
 {
     if (!w) return;
     free(w->w);
+    free(w->wf);
     memset(w, 0, sizeof *w);
 }

@@ -75,8 +75,9 @@ static void put_le(unsigned char *p, const void *src, size_t size)
         for (size_t i = 0; i < size; i++) p[i] = s[size - 1 - i];
 }
 
-cb_result cb_npy_write(const char *path, cb_dtype dt, const double *data,
-                       const size_t *shape, int ndim, cb_error *err)
+/* data: doubles, or floats when src32. */
+static cb_result npy_write(const char *path, cb_dtype dt, const void *data, int src32,
+                           const size_t *shape, int ndim, cb_error *err)
 {
     if (!path || !shape)
         return cb_fail(err, CB_ERR_INVALID, path, 0, -1, "npy: NULL argument");
@@ -115,12 +116,15 @@ cb_result cb_npy_write(const char *path, cb_dtype dt, const double *data,
     if (fwrite(header, 1, hlen, f) != hlen) goto write_error;
     for (size_t i = 0; i < count; i += per) {
         size_t m = count - i < per ? count - i : per;
+        const double *d64 = src32 ? NULL : (const double *)data + i;
+        const float *d32 = src32 ? (const float *)data + i : NULL;
         for (size_t j = 0; j < m; j++) {
             if (dt == CB_DTYPE_F32) {
-                float x = (float)data[i + j];
+                float x = src32 ? d32[j] : (float)d64[j];
                 put_le(chunk + 4 * j, &x, 4);
             } else {
-                put_le(chunk + 8 * j, &data[i + j], 8);
+                double x = src32 ? (double)d32[j] : d64[j];
+                put_le(chunk + 8 * j, &x, 8);
             }
         }
         if (fwrite(chunk, item, m, f) != m) goto write_error;
@@ -147,6 +151,22 @@ write_error:
     remove(tmp);
     free(tmp);
     return rc;
+}
+
+cb_result cb_npy_write(const char *path, cb_dtype dt, const double *data,
+                       const size_t *shape, int ndim, cb_error *err)
+{
+    return npy_write(path, dt, data, 0, shape, ndim, err);
+}
+
+cb_result cb_npy_write_weights(const char *path, cb_dtype dt, const cb_weights *w,
+                               cb_error *err)
+{
+    if (!w) return cb_fail(err, CB_ERR_INVALID, path, 0, -1, "npy: NULL weights");
+    size_t shape[2] = {w->npoints, w->ncols};
+    int src32 = w->dtype == CB_DTYPE_F32;
+    return npy_write(path, dt, src32 ? (const void *)w->wf : (const void *)w->w, src32, shape,
+                     2, err);
 }
 
 /* ------------------------------------------------------------------------ */

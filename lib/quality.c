@@ -41,12 +41,20 @@ cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
                            "quality: cage triangle %zu uses vertex %u of %zu",
                            i / 3, (unsigned)cage->tris[i], cage->nverts);
 
+    if (npts && w->ncols && !cb_weights_have_data(w))
+        return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "quality: weights have no data");
+
     cb_result rc = CB_OK;
-    double *normals = NULL;
+    double *normals = NULL, *rowbuf = NULL;
     size_t nv = w->nphi, nt = w->npsi, k = w->ncols;
+    if (w->dtype == CB_DTYPE_F32 && !(rowbuf = cb_alloc_array(k, sizeof *rowbuf)))
+        return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "quality: out of memory");
     if (green) {
         normals = cb_alloc_array(3 * nt, sizeof *normals);
-        if (!normals) return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "quality: out of memory");
+        if (!normals) {
+            free(rowbuf);
+            return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "quality: out of memory");
+        }
         cb_face_normals(cage->verts, cage->tris, nt, normals);
     }
 
@@ -56,7 +64,7 @@ cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
     size_t nneg = 0;
     q->min_weight = npts && nv ? INFINITY : 0.0;
     for (size_t p = 0; p < npts; p++) {
-        const double *row = w->w + p * k;
+        const double *row = cb_weights_row(w, p, rowbuf);
         double r[3] = {0, 0, 0}, sum = 0, neg = 0;
         for (size_t i = 0; i < nv; i++) {
             double x = row[i];
@@ -108,6 +116,7 @@ cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
 
 cleanup:
     free(normals);
+    free(rowbuf);
     if (rc != CB_OK) memset(q, 0, sizeof *q);
     return rc;
 }

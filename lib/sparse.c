@@ -29,7 +29,7 @@ cb_result cb_weights_sparsify(const cb_weights *w, double threshold, const cb_me
     memset(rep, 0, sizeof *rep);
     if (!out) return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "sparsify: NULL output");
     memset(out, 0, sizeof *out);
-    if (!w || (!w->w && w->npoints))
+    if (!w || (w->npoints && w->ncols && !cb_weights_have_data(w)))
         return cb_fail(err, CB_ERR_INVALID, "", 0, -1, "sparsify: NULL weights");
     if (w->npsi != 0)
         return cb_fail(err, CB_ERR_INVALID, "", 0, -1,
@@ -44,19 +44,23 @@ cb_result cb_weights_sparsify(const cb_weights *w, double threshold, const cb_me
         return cb_fail(err, CB_ERR_MISMATCH, "", 0, -1,
                        "sparsify: %zu weight columns but %zu cage vertices", w->ncols, cage->nverts);
     const size_t n = w->npoints, c = w->ncols;
+    double *rowbuf = w->dtype == CB_DTYPE_F32 ? cb_alloc_array(c, sizeof *rowbuf) : NULL;
+    if (w->dtype == CB_DTYPE_F32 && !rowbuf)
+        return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "sparsify: out of memory");
     size_t nnz = 0;
-    for (size_t i = 0; i < n * c; i++) nnz += fabs(w->w[i]) >= threshold && w->w[i] != 0;
-    /* rows that would lose everything keep their largest entry */
     for (size_t r = 0; r < n; r++) {
+        const double *row = cb_weights_row(w, r, rowbuf);
         size_t k = 0;
-        for (size_t j = 0; j < c; j++) k += fabs(w->w[r * c + j]) >= threshold && w->w[r * c + j] != 0;
-        if (!k && c) nnz++;
+        for (size_t j = 0; j < c; j++) k += fabs(row[j]) >= threshold && row[j] != 0;
+        /* rows that would lose everything keep their largest entry */
+        nnz += k ? k : c ? 1 : 0;
     }
     out->indptr = cb_alloc_array(n + 1, sizeof *out->indptr);
     out->indices = cb_alloc_array(nnz, sizeof *out->indices);
     out->data = cb_alloc_array(nnz, sizeof *out->data);
     if (!out->indptr || !out->indices || !out->data) {
         cb_sparse_weights_free(out);
+        free(rowbuf);
         return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "sparsify: out of memory for %zu entries", nnz);
     }
     out->method = w->method;
@@ -65,7 +69,7 @@ cb_result cb_weights_sparsify(const cb_weights *w, double threshold, const cb_me
     size_t at = 0;
     out->indptr[0] = 0;
     for (size_t r = 0; r < n; r++) {
-        const double *row = w->w + r * c;
+        const double *row = cb_weights_row(w, r, rowbuf);
         double total = 0, kept = 0, dropped = 0;
         size_t start = at, big = 0;
         for (size_t j = 0; j < c; j++) {
@@ -101,6 +105,7 @@ cb_result cb_weights_sparsify(const cb_weights *w, double threshold, const cb_me
     }
     rep->kept_share = n && c ? (double)nnz / ((double)n * (double)c) : 0;
     rep->recon_err_max_rel = diag > 0 ? rep->recon_err_max / diag : 0;
+    free(rowbuf);
     return CB_OK;
 }
 

@@ -105,6 +105,9 @@ cb_result cbd_engine_bind(cbd_engine *e, const cb_mesh *cage, const double *pts,
     o.progress = progress;
     o.progress_user = user;
     o.chunk = 1024; /* cancel latency: one chunk */
+    /* fp32 binds keep floats in memory (half the memory and the page
+     * faults); the stored blob is f64 either way. */
+    o.storage = prec == CBD_FP32 ? CB_DTYPE_F32 : CB_DTYPE_F64;
     int use_cl = e->cl && (method == CB_METHOD_MVC || method == CB_METHOD_GREEN) &&
                  (prec == CBD_FP32 || e->cl_fp64);
     if (use_cl) {

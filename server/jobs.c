@@ -159,11 +159,26 @@ static int write_weights(cbd_store *store, const cb_weights *w, char id[72], lon
         goto cleanup;
     if (cb_npy_header(CB_DTYPE_F64, shape, 2, hdr, sizeof hdr, &hlen) != CB_OK)
         goto cleanup;
-    size_t nbytes = w->npoints * w->ncols * sizeof(double);
-    if (fwrite(hdr, 1, hlen, f) != hlen || fwrite(w->w, 1, nbytes, f) != nbytes)
+    size_t count = w->npoints * w->ncols, nbytes = count * sizeof(double);
+    if (fwrite(hdr, 1, hlen, f) != hlen)
         goto cleanup;
     EVP_DigestUpdate(ctx, hdr, hlen);
-    EVP_DigestUpdate(ctx, w->w, nbytes);
+    if (w->dtype == CB_DTYPE_F32) {
+        /* fp32 binds keep floats: widened block by block, same blob. */
+        double block[8192];
+        for (size_t i = 0; i < count;) {
+            size_t m = count - i < 8192 ? count - i : 8192;
+            for (size_t j = 0; j < m; j++) block[j] = w->wf[i + j];
+            if (fwrite(block, sizeof *block, m, f) != m)
+                goto cleanup;
+            EVP_DigestUpdate(ctx, block, m * sizeof *block);
+            i += m;
+        }
+    } else {
+        if (fwrite(w->w, 1, nbytes, f) != nbytes)
+            goto cleanup;
+        EVP_DigestUpdate(ctx, w->w, nbytes);
+    }
     EVP_DigestFinal_ex(ctx, md, &mdlen);
     if (fclose(f)) { /* the descriptor is closed either way */
         f = NULL;

@@ -185,15 +185,18 @@ static void fp32_reconstruction(cb_method method)
     assert_non_null(pts);
     cb_bind_options o = {0};
     o.method = method;
+    o.storage = CB_DTYPE_F32; /* as the CLI and the server keep fp32 binds */
     cb_weights w = {0};
     cb_error err = {0};
     assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err), CB_OK);
-    double *nrm = malloc(3 * cage.ntris * sizeof *nrm);
+    assert_int_equal(w.dtype, CB_DTYPE_F32);
+    double *nrm = malloc(3 * cage.ntris * sizeof *nrm), *buf = malloc(w.ncols * sizeof *buf);
     assert_non_null(nrm);
+    assert_non_null(buf);
     cb_face_normals(cage.verts, cage.tris, cage.ntris, nrm);
     double diag = cb_mesh_diagonal(&cage), far_worst = 0, near_worst = 0;
     for (size_t i = 0; i < n; i++) {
-        const double *row = w.w + i * w.ncols;
+        const double *row = cb_weights_row(&w, i, buf);
         double q[3] = {0, 0, 0};
         for (size_t v = 0; v < w.nphi; v++)
             for (int k = 0; k < 3; k++) q[k] += row[v] * cage.verts[3 * v + k];
@@ -211,6 +214,7 @@ static void fp32_reconstruction(cb_method method)
            cb_method_name(method), far_worst, near_worst);
     assert_true(far_worst <= 1e-5);
     assert_true(near_worst <= 1e-4);
+    free(buf);
     free(nrm);
     free(pts);
     cb_weights_free(&w);
@@ -225,6 +229,54 @@ static void fp32_mvc_reproduces_points_within_bounds(void **state)
 static void fp32_green_reproduces_points_within_bounds(void **state)
 {
     fp32_reconstruction(CB_METHOD_GREEN);
+}
+
+/* An fp32 bind stored as floats holds exactly the rows of the same bind
+ * stored as doubles, rounded to float: device rows, rows the fp64 reference
+ * redid (near the surface) and Green's exterior rows extended on the host,
+ * in both kernel variants. */
+static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 7), CB_OK);
+    size_t n = 1501;
+    double *pts = make_points(&cage, 1000, 501, 0.2, 23);
+    assert_non_null(pts);
+    for (int run = 0; run < 4; run++) {
+        engine->force_global_scratch = run / 2;
+        cb_bind_options o = {0};
+        o.method = run % 2 ? CB_METHOD_GREEN : CB_METHOD_MVC;
+        cb_weights a = {0}, b = {0};
+        cb_error err = {0};
+        engine->host_pts = 0;
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &a, &err), CB_OK);
+        size_t host = engine->host_pts;
+        o.storage = CB_DTYPE_F32;
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &b, &err), CB_OK);
+        assert_int_equal(a.dtype, CB_DTYPE_F64);
+        assert_int_equal(b.dtype, CB_DTYPE_F32);
+        assert_null(b.w);
+        assert_non_null(b.wf);
+        assert_int_equal(b.ncols, a.ncols);
+        assert_true(host > 10); /* the host-side rows are covered */
+        size_t differ = 0;
+        for (size_t i = 0; i < n * a.ncols; i++) differ += b.wf[i] != (float)a.w[i];
+        printf("  fp32 %s%s, float storage: %zu of %zu values differ (%zu host rows)\n",
+               cb_method_name(o.method), run / 2 ? " (global scratch)" : "", differ,
+               n * a.ncols, host);
+        assert_int_equal(differ, 0);
+        /* fp64 binds ignore the request and store doubles. */
+        cb_weights c = {0};
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, 64, &o, CB_PREC_FP64, &c, &err), CB_OK);
+        assert_int_equal(c.dtype, CB_DTYPE_F64);
+        assert_non_null(c.w);
+        cb_weights_free(&a);
+        cb_weights_free(&b);
+        cb_weights_free(&c);
+    }
+    engine->force_global_scratch = 0;
+    free(pts);
+    cb_mesh_free(&cage);
 }
 
 static void deform_compare(cb_method method, int displacement)
@@ -272,6 +324,34 @@ static void deform_compare(cb_method method, int displacement)
                kernel ? " kernel" : "", worst / scale);
         assert_true(worst <= tol[p] * scale);
     }
+    /* Float weights (an fp32 bind's storage) deform on the device as the
+     * same values held as doubles. */
+    cb_weights w32, wide;
+    fx_weights_as_floats(&w, &w32, &wide);
+    double *dev2 = malloc(nf * n * 3 * sizeof *dev2);
+    assert_non_null(dev2);
+    for (int run = 0; run < 4; run++) {
+        int p = run % 2, kernel = run / 2;
+        const cb_weights *ws[2] = {&wide, &w32};
+        double *outs[2] = {dev, dev2};
+        for (int s = 0; s < 2; s++) {
+            cb_error err = {0};
+            assert_int_equal(kernel ? cb_cl_deform_select(engine, ws[s], &cage, def, nf, pts,
+                                                          &dopt, (cb_precision)p, 1, outs[s], &err)
+                                    : cb_deform_cl(engine, ws[s], &cage, def, nf, pts, &dopt,
+                                                   (cb_precision)p, outs[s], &err),
+                             CB_OK);
+        }
+        double worst = 0;
+        for (size_t i = 0; i < nf * n * 3; i++) {
+            double d = fabs(dev[i] - dev2[i]);
+            if (!(d <= worst)) worst = d;
+        }
+        assert_true(worst <= 1e-13 * scale);
+    }
+    free(dev2);
+    cb_weights_free(&w32);
+    cb_weights_free(&wide);
     free(def);
     free(ref);
     free(dev);
@@ -335,6 +415,17 @@ static void progress_is_reported_between_chunks_and_cancel_frees_everything(void
     assert_int_equal(w.npoints, 0);
     assert_int_equal(w.ncols, 0);
     assert_int_equal(err.code, CB_ERR_CANCELED);
+    /* Float storage, canceled: nothing left either (the sanitizer run
+     * checks that it was freed). */
+    progress_log c2 = {0, 0, 0, 3, 1};
+    o.progress_user = &c2;
+    o.storage = CB_DTYPE_F32;
+    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
+                     CB_ERR_CANCELED);
+    assert_int_equal(c2.calls, 3);
+    assert_null(w.wf);
+    assert_int_equal(w.dtype, CB_DTYPE_F64);
+    assert_int_equal(w.npoints, 0);
     free(pts);
     cb_mesh_free(&cage);
 }
@@ -522,6 +613,7 @@ int main(void)
         cmocka_unit_test(fp64_matches_the_reference_on_a_50k_point_model),
         cmocka_unit_test(fp32_mvc_reproduces_points_within_bounds),
         cmocka_unit_test(fp32_green_reproduces_points_within_bounds),
+        cmocka_unit_test(f32_storage_holds_the_f64_storage_rows_rounded),
         cmocka_unit_test(device_deformation_matches_cb_deform),
         cmocka_unit_test(progress_is_reported_between_chunks_and_cancel_frees_everything),
         cmocka_unit_test(imvc_with_device_mvc_matches_the_cpu_imvc),

@@ -270,6 +270,58 @@ static void green_from_the_cpu_binder_follows_similarities_inside_and_out(void *
     cb_mesh_free(&cage);
 }
 
+/* Weights stored as floats (what an fp32 bind keeps) deform exactly as the
+ * same values held as doubles: one and several frames, both forms, MVC and
+ * Green, over enough rows for several widening blocks. */
+static void float_weights_deform_like_their_doubles(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 3), CB_OK);
+    size_t n = 7000, c3 = 3 * cage.nverts, nf = 3;
+    double *pts = box_points(n, -1.2, 1.2, 12);
+    double *def = malloc(nf * c3 * sizeof *def);
+    double *a = malloc(nf * 3 * n * sizeof *a), *b = malloc(nf * 3 * n * sizeof *b);
+    assert_true(def && a && b);
+    fx_rng rng;
+    fx_rng_seed(&rng, 4);
+    for (size_t i = 0; i < nf * c3; i++)
+        def[i] = 1.3 * cage.verts[i % c3] + 0.3 * (fx_uniform(&rng) - 0.5);
+    for (int green = 0; green < 2; green++) {
+        cb_bind_options bo = {.method = green ? CB_METHOD_GREEN : CB_METHOD_MVC};
+        cb_weights w, w32, wide;
+        assert_int_equal(cb_bind_cpu(&cage, pts, n, &bo, &w, NULL), CB_OK);
+        fx_weights_as_floats(&w, &w32, &wide);
+        assert_int_equal(w32.dtype, CB_DTYPE_F32);
+        assert_null(w32.w);
+        for (int disp = 0; disp < 2; disp++)
+            for (size_t f = 1; f <= nf; f += nf - 1) {
+                cb_deform_options o = {disp};
+                cb_error err;
+                assert_int_equal(cb_deform(&wide, &cage, def, f, pts, &o, a, &err), CB_OK);
+                assert_int_equal(cb_deform(&w32, &cage, def, f, pts, &o, b, &err), CB_OK);
+                double scale = 0;
+                for (size_t i = 0; i < f * 3 * n; i++) scale = fmax(scale, fabs(a[i]));
+                double d = max_diff(a, b, f * 3 * n);
+                assert_true(scale > 0.5);
+                assert_true(d <= 1e-13 * scale);
+            }
+        /* Float storage without its data is refused like double storage. */
+        float *keep = w32.wf;
+        w32.wf = NULL;
+        cb_error err;
+        assert_int_equal(cb_deform(&w32, &cage, def, 1, NULL, NULL, a, &err), CB_ERR_INVALID);
+        w32.wf = keep;
+        cb_weights_free(&w);
+        cb_weights_free(&w32);
+        cb_weights_free(&wide);
+    }
+    free(def);
+    free(a);
+    free(b);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
 static void mismatched_sizes_are_refused_with_a_message(void **state)
 {
     cb_mesh tetra, cube;
@@ -337,6 +389,7 @@ int main(void)
         cmocka_unit_test(displacement_form_keeps_the_rest_pose_with_inexact_weights),
         cmocka_unit_test(green_reproduces_points_under_identity_and_similarity),
         cmocka_unit_test(green_from_the_cpu_binder_follows_similarities_inside_and_out),
+        cmocka_unit_test(float_weights_deform_like_their_doubles),
         cmocka_unit_test(mismatched_sizes_are_refused_with_a_message),
         cmocka_unit_test(nonfinite_or_missing_inputs_are_refused),
     };

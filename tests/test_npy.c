@@ -163,6 +163,43 @@ static void f64_and_f32_round_trip_through_a_file(void **state)
     free(a);
 }
 
+/* Weights in either storage written as either dtype read back as the same
+ * values; float storage gives exactly the floats, widened for f64. Several
+ * write chunks, the last one partial. */
+static void weights_of_either_storage_write_as_either_dtype(void **state)
+{
+    char path[128];
+    path_in_dir(path, sizeof path, "ws.npy");
+    cb_weights w, w32, wide;
+    assert_int_equal(cb_weights_alloc(&w, CB_METHOD_GREEN, 3001, 5, 2), CB_OK);
+    for (size_t i = 0; i < 3001 * 7; i++) w.w[i] = cos((double)i) / 3;
+    fx_weights_as_floats(&w, &w32, &wide);
+    for (int src = 0; src < 3; src++) {
+        const cb_weights *in = src == 0 ? &w : src == 1 ? &w32 : &wide;
+        for (int d = 0; d < 2; d++) {
+            cb_dtype want = d ? CB_DTYPE_F64 : CB_DTYPE_F32, dt;
+            cb_error err;
+            size_t got[3];
+            int nd;
+            double *b = NULL;
+            assert_int_equal(cb_npy_write_weights(path, want, in, &err), CB_OK);
+            assert_int_equal(cb_npy_read(path, &b, got, &nd, &dt, &err), CB_OK);
+            assert_int_equal(nd, 2);
+            assert_int_equal(got[0], 3001);
+            assert_int_equal(got[1], 7);
+            assert_int_equal(dt, want);
+            for (size_t i = 0; i < 3001 * 7; i++) {
+                double x = src == 0 && d ? w.w[i] : (double)w32.wf[i];
+                assert_true(b[i] == x);
+            }
+            free(b);
+        }
+    }
+    cb_weights_free(&w);
+    cb_weights_free(&w32);
+    cb_weights_free(&wide);
+}
+
 static void a_failed_write_leaves_no_file(void **state)
 {
     char path[160];
@@ -627,6 +664,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(header_is_the_numpy_dict_padded_to_64_bytes),
         cmocka_unit_test(f64_and_f32_round_trip_through_a_file),
+        cmocka_unit_test(weights_of_either_storage_write_as_either_dtype),
         cmocka_unit_test(a_failed_write_leaves_no_file),
         cmocka_unit_test(fortran_order_and_big_endian_files_read_in_c_order),
         cmocka_unit_test(versions_two_and_three_and_free_form_dicts_are_read),

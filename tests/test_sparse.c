@@ -143,11 +143,48 @@ static void npz_file_is_read_back_by_numpy(void **state)
     cb_mesh_free(&cage);
 }
 
+/* Float storage (an fp32 bind's) sparsifies and scores exactly as the same
+ * values held as doubles. */
+static void float_weights_sparsify_and_score_like_their_doubles(void **state)
+{
+    cb_mesh cage = {0};
+    double *pts;
+    cb_weights w, w32, wide;
+    const size_t n = 120;
+    make_weights(&cage, &pts, n, &w);
+    fx_weights_as_floats(&w, &w32, &wide);
+    cb_sparse_weights s1, s2;
+    cb_sparse_report r1, r2;
+    cb_error e;
+    assert_int_equal(cb_weights_sparsify(&wide, 1e-3, &cage, pts, &s1, &r1, &e), CB_OK);
+    assert_int_equal(cb_weights_sparsify(&w32, 1e-3, &cage, pts, &s2, &r2, &e), CB_OK);
+    assert_int_equal(s1.nnz, s2.nnz);
+    assert_true(s1.nnz > n && s1.nnz < n * w.ncols);
+    assert_memory_equal(s1.indptr, s2.indptr, (n + 1) * sizeof *s1.indptr);
+    assert_memory_equal(s1.indices, s2.indices, s1.nnz * sizeof *s1.indices);
+    assert_memory_equal(s1.data, s2.data, s1.nnz * sizeof *s1.data);
+    assert_true(r1.recon_err_max == r2.recon_err_max && r1.kept_share == r2.kept_share);
+    cb_quality q1, q2;
+    assert_int_equal(cb_quality_compute(&wide, &cage, pts, n, &q1, &e), CB_OK);
+    assert_int_equal(cb_quality_compute(&w32, &cage, pts, n, &q2, &e), CB_OK);
+    assert_true(q1.err_max == q2.err_max && q1.pou_max == q2.pou_max);
+    assert_true(q1.min_weight == q2.min_weight && q1.neg_share == q2.neg_share);
+    assert_true(q1.err_max > 0); /* rounded to float: not exact any more */
+    cb_sparse_weights_free(&s1);
+    cb_sparse_weights_free(&s2);
+    cb_weights_free(&w);
+    cb_weights_free(&w32);
+    cb_weights_free(&wide);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(sparsified_rows_sum_to_one_and_keep_large_entries),
         cmocka_unit_test(npz_file_is_read_back_by_numpy),
+        cmocka_unit_test(float_weights_sparsify_and_score_like_their_doubles),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -204,21 +204,39 @@ typedef enum cb_method {
 const char *cb_method_name(cb_method m);      /* "mvc", "green", ... */
 cb_method cb_method_from_name(const char *s); /* NONE if unknown */
 
+/* Element types of weight files and of weights in memory. */
+typedef enum cb_dtype { CB_DTYPE_F64 = 0, CB_DTYPE_F32 = 1 } cb_dtype;
+
 /* Dense weights, row-major npoints x ncols. Affine methods: ncols = C
  * (one column per cage vertex). Green: ncols = C + F, phi columns first
- * (one per cage vertex), then psi (one per cage triangle). */
+ * (one per cage vertex), then psi (one per cage triangle). Stored as
+ * doubles in w (dtype CB_DTYPE_F64, the default) or, for binds computed in
+ * single precision that ask for it, as floats in wf (CB_DTYPE_F32): half the
+ * memory, and on a CPU device half the first-touch cost of the output. Every
+ * function that takes cb_weights reads both; cb_weights_row gives a row as
+ * doubles either way. */
 typedef struct cb_weights {
     cb_method method;
     size_t npoints;
     size_t ncols;
     size_t nphi;   /* = C */
     size_t npsi;   /* = F for Green, 0 otherwise */
-    double *w;
+    double *w;     /* CB_DTYPE_F64 storage, else NULL */
+    cb_dtype dtype;
+    float *wf;     /* CB_DTYPE_F32 storage, else NULL */
 } cb_weights;
 
 cb_result cb_weights_alloc(cb_weights *w, cb_method m, size_t npoints,
                            size_t nphi, size_t npsi);
+/* Same, stored as dt. */
+cb_result cb_weights_alloc_as(cb_weights *w, cb_method m, size_t npoints,
+                              size_t nphi, size_t npsi, cb_dtype dt);
 void cb_weights_free(cb_weights *w);
+/* Row r as doubles: a pointer into w->w, or buf (ncols doubles) filled from
+ * w->wf. */
+const double *cb_weights_row(const cb_weights *w, size_t r, double *buf);
+/* Nonzero when the weights hold their data (w or wf, as dtype says). */
+int cb_weights_have_data(const cb_weights *w);
 
 /* Return nonzero to cancel. stage is a static string ("mvc", "green", ...). */
 typedef int (*cb_progress_fn)(void *user, const char *stage, size_t done,
@@ -231,6 +249,9 @@ typedef struct cb_bind_options {
     cb_progress_fn progress;  /* may be NULL; called between chunks */
     void *progress_user;
     size_t chunk;             /* points per progress step, default 4096 */
+    cb_dtype storage;         /* CB_DTYPE_F32: a single-precision device bind
+                                 keeps its weights as floats (out->wf); other
+                                 binds store doubles whatever this says */
 } cb_bind_options;
 
 /* Double-precision CPU reference, single thread.
@@ -336,8 +357,6 @@ cb_result cb_quality_compute(const cb_weights *w, const cb_mesh *cage,
 /* ------------------------------------------------------------------------ */
 /* Weight files: NumPy .npy and a JSON sidecar                                */
 
-typedef enum cb_dtype { CB_DTYPE_F64 = 0, CB_DTYPE_F32 = 1 } cb_dtype;
-
 /* Builds a .npy header (version 1.0, or 2.0 when it does not fit) for a
  * little-endian C-order array; writes it into buf (cap >= 192 is enough for
  * any shape of up to 3 dimensions, 128 for dimensions below 10^9; CB_ERR_LIMIT
@@ -347,6 +366,9 @@ cb_result cb_npy_header(cb_dtype dt, const size_t *shape, int ndim, char *buf,
 /* Writes data (product of shape doubles, converted to dt) as .npy. */
 cb_result cb_npy_write(const char *path, cb_dtype dt, const double *data,
                        const size_t *shape, int ndim, cb_error *err);
+/* Writes weights (either storage) as an npoints x ncols .npy of dt. */
+cb_result cb_npy_write_weights(const char *path, cb_dtype dt, const cb_weights *w,
+                               cb_error *err);
 /* Reads a .npy of '<f4', '<f8', '>f4', '>f8' (C or Fortran order, ndim 1..3)
  * into a malloc'ed double array. shape gets up to 3 dims, *ndim the count. */
 cb_result cb_npy_read_memory(const void *data, size_t size, const char *name,

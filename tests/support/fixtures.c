@@ -454,3 +454,15 @@ void fx_apply_affine(const double A[9], const double b[3], const double *in, dou
         memcpy(out + 3 * i, q, sizeof q);
     }
 }
+
+void fx_weights_as_floats(const cb_weights *w, cb_weights *f32, cb_weights *wide)
+{
+    size_t n = w->npoints * w->ncols;
+    if (cb_weights_alloc_as(f32, w->method, w->npoints, w->nphi, w->npsi, CB_DTYPE_F32) ||
+        cb_weights_alloc(wide, w->method, w->npoints, w->nphi, w->npsi))
+        abort();
+    for (size_t i = 0; i < n; i++) {
+        f32->wf[i] = (float)w->w[i];
+        wide->w[i] = f32->wf[i];
+    }
+}

@@ -58,4 +58,8 @@ void fx_rotation(double ax, double ay, double az, double R[9]);
 /* out_i = A in_i + b for n points (3n doubles); in and out may alias. */
 void fx_apply_affine(const double A[9], const double b[3], const double *in, double *out, size_t n);
 
+/* Float storage of w's values rounded to float (*f32), and the same floats
+ * held as doubles (*wide): what an fp32 bind stores either way. */
+void fx_weights_as_floats(const cb_weights *w, cb_weights *f32, cb_weights *wide);
+
 #endif
