@@ -19,6 +19,10 @@
  * (at least ~0.1 s of work, so small cages are not timed on a few ms). */
 #define NREF 4000
 #define REF_PAIRS 2000000.0
+/* Runs per timing (the median is reported): the reference always, device
+ * binds when the first one took less than REPEAT_S. */
+#define REPS 3
+#define REPEAT_S 0.5
 /* Approximate flops per point-face pair, counted from the kernel sources
  * with asin/atan2/log counted as 20 each. */
 #define FLOPS_MVC 230.0
@@ -90,6 +94,12 @@ static double *model_points(size_t n, unsigned seed)
  * System time is mostly the first-touch faults of the fresh output pages,
  * whose cost on this VM varies from run to run (the host backs the guest's
  * pages lazily); user time is the arithmetic and is the steadier figure. */
+static double median3(const double *x)
+{
+    double a = x[0], b = x[1], c = x[2];
+    return a > b ? (b > c ? b : a > c ? c : a) : (a > c ? a : b > c ? c : b);
+}
+
 static void cpu_times(double *user, double *sys)
 {
     struct rusage ru;
@@ -171,44 +181,66 @@ int main(int argc, char **argv)
             cb_bind_options o = {0};
             o.method = mth ? CB_METHOD_GREEN : CB_METHOD_MVC;
             cb_weights w = {0};
-            double t0 = cb_cl_now();
             size_t nref = (size_t)(REF_PAIRS / (double)cage.ntris);
             if (nref < NREF) nref = NREF;
             if (nref > npts) nref = npts;
-            if (cb_bind_cpu(&cage, pts, nref, &o, &w, &err) != CB_OK) return 1;
-            double tref = cb_cl_now() - t0;
-            cb_weights_free(&w);
+            double tr[REPS];
+            for (int r = 0; r < REPS; r++) {
+                double t0 = cb_cl_now();
+                if (cb_bind_cpu(&cage, pts, nref, &o, &w, &err) != CB_OK) return 1;
+                tr[r] = cb_cl_now() - t0;
+                cb_weights_free(&w);
+            }
+            double tref = median3(tr);
             double ref_rate = (double)nref * (double)cage.ntris / tref;
             for (int p = 0; p < 1 + has64; p++) {
-                e->kernel_s = 0;
-                e->host_pts = 0;
                 /* As the CLI (f32 files) and the server keep fp32 binds. */
                 o.storage = p == CB_PREC_FP32 ? CB_DTYPE_F32 : CB_DTYPE_F64;
-                double u0, s0, u1, s1;
-                cpu_times(&u0, &s0);
-                t0 = cb_cl_now();
-                if (cb_bind_cl(e, &cage, pts, npts, &o, (cb_precision)p, &w, &err) != CB_OK) {
-                    fprintf(stderr, "bench_bind: %s\n", err.message);
-                    return 1;
+                /* Binds under REPEAT_S run REPS times; the run of median
+                 * wall time is reported (kernel time and CPU times its own). */
+                double tw[REPS], kw[REPS], uw[REPS], sw[REPS];
+                size_t hw[REPS];
+                int nrun = 0;
+                for (int r = 0; r < REPS; r++) {
+                    e->kernel_s = 0;
+                    e->host_pts = 0;
+                    double u0, s0, u1, s1;
+                    cpu_times(&u0, &s0);
+                    double t0 = cb_cl_now();
+                    if (cb_bind_cl(e, &cage, pts, npts, &o, (cb_precision)p, &w, &err) != CB_OK) {
+                        fprintf(stderr, "bench_bind: %s\n", err.message);
+                        return 1;
+                    }
+                    tw[r] = cb_cl_now() - t0;
+                    cpu_times(&u1, &s1);
+                    cb_weights_free(&w);
+                    kw[r] = e->kernel_s, uw[r] = u1 - u0, sw[r] = s1 - s0, hw[r] = e->host_pts;
+                    nrun++;
+                    if (tw[0] >= REPEAT_S) break;
                 }
-                double t = cb_cl_now() - t0;
-                cpu_times(&u1, &s1);
-                cb_weights_free(&w);
+                int mi = 0;
+                if (nrun == REPS) {
+                    double med = median3(tw);
+                    while (tw[mi] != med) mi++;
+                }
+                double t = tw[mi];
                 double rate = (double)npts * (double)cage.ntris / t;
-                double krate = e->kernel_s > 0 ? (double)npts * (double)cage.ntris / e->kernel_s : 0;
+                double krate = kw[mi] > 0 ? (double)npts * (double)cage.ntris / kw[mi] : 0;
                 double fl = rate * (mth ? FLOPS_GREEN : FLOPS_MVC) * 1e-9;
                 char host[16];
-                snprintf(host, sizeof host, "%.1f%%", 100.0 * (double)e->host_pts / (double)npts);
+                snprintf(host, sizeof host, "%.1f%%", 100.0 * (double)hw[mi] / (double)npts);
                 printf("%-6s %5zu %5zu | %10zu %9.2f | %-5s %8.3f %10.1f %6.1f %9.1f %7s %5.0f%% "
                        "%6.2f %6.2f\n",
                        p ? "" : cb_method_name(o.method), cage.ntris, cage.nverts, nref,
                        ref_rate * 1e-6, p ? "fp64" : "fp32", t, rate * 1e-6, rate / ref_rate,
-                       krate * 1e-6, host, pk[p] > 0 ? 100 * fl / pk[p] : 0.0, u1 - u0, s1 - s0);
+                       krate * 1e-6, host, pk[p] > 0 ? 100 * fl / pk[p] : 0.0, uw[mi], sw[mi]);
             }
         }
         cb_mesh_free(&cage);
     }
-    printf("\n'kern Mp/s': the bind kernels alone (no staging, copies or host fallback).\n");
+    printf("\nTimes are medians of %d runs (the reference; binds under %.1f s).\n", REPS,
+           REPEAT_S);
+    printf("'kern Mp/s': the bind kernels alone (no staging, copies or host fallback).\n");
     printf("'to host': points the kernels flag for the host (the fp64 reference, or\n"
            "Green's exterior extension); included in 'dev s'. %% peak assumes %.0f (MVC)\n"
            "/ %.0f (Green) flops per pair. 'user s', 'sys s': CPU time of all the\n"
