@@ -380,6 +380,8 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
     size_t max_m = local_scr ? MAX_CHUNK_PTS : CHUNK_BYTES / (srows * rs);
     if (e->info.max_alloc && max_m > e->info.max_alloc / (ncols * os))
         max_m = (size_t)(e->info.max_alloc / (ncols * os));
+    /* The float staging area of an indirect bind stays below CHUNK_BYTES. */
+    if (!direct && max_m > CHUNK_BYTES / (ncols * os)) max_m = CHUNK_BYTES / (ncols * os);
     max_m = max_m / gran * gran;
     if (max_m < gran) max_m = gran;
     if (max_m > round_up(npts, gran)) max_m = round_up(npts, gran);
@@ -489,9 +491,22 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
                                     NULL, NULL, &st);
         CB_CL_ST(st, "clEnqueueMapBuffer");
         mapped_obj = dout;
-        if (!direct)
-            for (size_t i = 0; i < cnt * ncols; i++)
-                ((double *)dst)[i] = (double)((const float *)mapped)[i];
+        if (!direct) {
+            /* Widened to the doubles asked for. MVC rows, normalized by the
+             * kernel and then rounded to float, are normalized again in
+             * double so that they sum to one to round-off (as the fp64
+             * reference's; flagged rows are zero and redone below). */
+            const int renorm = !green && !raw_flag;
+            for (size_t i = 0; i < cnt; i++) {
+                const float *src = (const float *)mapped + i * ncols;
+                double *d = (double *)dst + i * ncols, sum = 0;
+                for (size_t j = 0; j < ncols; j++) sum += d[j] = (double)src[j];
+                if (renorm && sum != 0) {
+                    const double inv = 1.0 / sum;
+                    for (size_t j = 0; j < ncols; j++) d[j] *= inv;
+                }
+            }
+        }
         CB_CL(clEnqueueUnmapMemObject(e->queue, dout, mapped, 0, NULL, NULL));
         mapped = NULL;
         mapped = clEnqueueMapBuffer(e->queue, dflag, CL_TRUE, CL_MAP_READ, 0, cnt * sizeof(cl_int),

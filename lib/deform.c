@@ -177,11 +177,10 @@ cb_result cb_deform(const cb_weights *w, const cb_mesh *rest_cage,
         }
         for (size_t r0 = 0; r0 < n; r0 += rows) {
             size_t m = n - r0 < rows ? n - r0 : rows;
-            const double *wb = w->w + r0 * k;
+            const double *wb = f32 ? wbuf : w->w + r0 * k;
             if (f32) {
                 const float *src = w->wf + r0 * k;
                 for (size_t i = 0; i < m * k; i++) wbuf[i] = src[i];
-                wb = wbuf;
             }
             if (nframes == 1) {
                 cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, (int)m, 3, (int)k, 1.0,

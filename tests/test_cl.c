@@ -175,7 +175,8 @@ static void fp64_matches_the_reference_on_a_50k_point_model(void **state)
     cb_mesh_free(&cage);
 }
 
-/* |sum w v (+ sum psi n) - p| for each point, split by distance to cage. */
+/* |sum w v (+ sum psi n) - p| for each point, split by distance to cage, in
+ * both storages; MVC rows stored as doubles also sum to one to round-off. */
 static void fp32_reconstruction(cb_method method)
 {
     cb_mesh cage;
@@ -183,41 +184,50 @@ static void fp32_reconstruction(cb_method method)
     size_t n = 12000;
     double *pts = make_points(&cage, 9000, 3000, -0.2, 21);
     assert_non_null(pts);
-    cb_bind_options o = {0};
-    o.method = method;
-    o.storage = CB_DTYPE_F32; /* as the CLI and the server keep fp32 binds */
-    cb_weights w = {0};
-    cb_error err = {0};
-    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err), CB_OK);
-    assert_int_equal(w.dtype, CB_DTYPE_F32);
-    double *nrm = malloc(3 * cage.ntris * sizeof *nrm), *buf = malloc(w.ncols * sizeof *buf);
+    double *nrm = malloc(3 * cage.ntris * sizeof *nrm);
     assert_non_null(nrm);
-    assert_non_null(buf);
     cb_face_normals(cage.verts, cage.tris, cage.ntris, nrm);
-    double diag = cb_mesh_diagonal(&cage), far_worst = 0, near_worst = 0;
-    for (size_t i = 0; i < n; i++) {
-        const double *row = cb_weights_row(&w, i, buf);
-        double q[3] = {0, 0, 0};
-        for (size_t v = 0; v < w.nphi; v++)
-            for (int k = 0; k < 3; k++) q[k] += row[v] * cage.verts[3 * v + k];
-        for (size_t t = 0; t < w.npsi; t++)
-            for (int k = 0; k < 3; k++) q[k] += row[w.nphi + t] * nrm[3 * t + k];
-        double e = sqrt((q[0] - pts[3 * i]) * (q[0] - pts[3 * i]) +
-                        (q[1] - pts[3 * i + 1]) * (q[1] - pts[3 * i + 1]) +
-                        (q[2] - pts[3 * i + 2]) * (q[2] - pts[3 * i + 2])) / diag;
-        if (!(e == e)) e = INFINITY;
-        double dist = fx_surface_distance(&cage, pts + 3 * i);
-        if (dist > 1e-3 * diag) far_worst = fmax(far_worst, e);
-        else near_worst = fmax(near_worst, e);
+    double diag = cb_mesh_diagonal(&cage);
+    for (int st = 0; st < 2; st++) {
+        cb_bind_options o = {0};
+        o.method = method;
+        o.storage = st ? CB_DTYPE_F64 : CB_DTYPE_F32; /* F32: the CLI's and server's */
+        cb_weights w = {0};
+        cb_error err = {0};
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err), CB_OK);
+        assert_int_equal(w.dtype, o.storage);
+        double *buf = malloc(w.ncols * sizeof *buf);
+        assert_non_null(buf);
+        double far_worst = 0, near_worst = 0, pou = 0;
+        for (size_t i = 0; i < n; i++) {
+            const double *row = cb_weights_row(&w, i, buf);
+            double q[3] = {0, 0, 0}, sum = 0;
+            for (size_t v = 0; v < w.nphi; v++) {
+                sum += row[v];
+                for (int k = 0; k < 3; k++) q[k] += row[v] * cage.verts[3 * v + k];
+            }
+            for (size_t t = 0; t < w.npsi; t++)
+                for (int k = 0; k < 3; k++) q[k] += row[w.nphi + t] * nrm[3 * t + k];
+            double e = sqrt((q[0] - pts[3 * i]) * (q[0] - pts[3 * i]) +
+                            (q[1] - pts[3 * i + 1]) * (q[1] - pts[3 * i + 1]) +
+                            (q[2] - pts[3 * i + 2]) * (q[2] - pts[3 * i + 2])) / diag;
+            if (!(e == e)) e = INFINITY;
+            double dist = fx_surface_distance(&cage, pts + 3 * i);
+            if (dist > 1e-3 * diag) far_worst = fmax(far_worst, e);
+            else near_worst = fmax(near_worst, e);
+            if (!(fabs(sum - 1) <= pou)) pou = fabs(sum - 1);
+        }
+        printf("  fp32 %s, %s storage: reconstruction / diag worst %.3g beyond 1e-3 diag, "
+               "%.3g within; max |sum phi - 1| %.3g\n",
+               cb_method_name(method), st ? "f64" : "f32", far_worst, near_worst, pou);
+        assert_true(far_worst <= 1e-5);
+        assert_true(near_worst <= 1e-4);
+        if (method == CB_METHOD_MVC) assert_true(pou <= (st ? 1e-13 : 1e-5));
+        free(buf);
+        cb_weights_free(&w);
     }
-    printf("  fp32 %s reconstruction / diag: worst %.3g beyond 1e-3 diag, %.3g within\n",
-           cb_method_name(method), far_worst, near_worst);
-    assert_true(far_worst <= 1e-5);
-    assert_true(near_worst <= 1e-4);
-    free(buf);
     free(nrm);
     free(pts);
-    cb_weights_free(&w);
     cb_mesh_free(&cage);
 }
 
@@ -231,10 +241,11 @@ static void fp32_green_reproduces_points_within_bounds(void **state)
     fp32_reconstruction(CB_METHOD_GREEN);
 }
 
-/* An fp32 bind stored as floats holds exactly the rows of the same bind
- * stored as doubles, rounded to float: device rows, rows the fp64 reference
- * redid (near the surface) and Green's exterior rows extended on the host,
- * in both kernel variants. */
+/* An fp32 bind stored as floats holds the rows of the same bind stored as
+ * doubles, rounded to float: device rows, rows the fp64 reference redid
+ * (near the surface) and Green's exterior rows extended on the host, in both
+ * kernel variants. Exactly, except MVC's device rows, which double storage
+ * normalizes again in double: within one float ulp. */
 static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
 {
     cb_mesh cage;
@@ -259,12 +270,18 @@ static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
         assert_non_null(b.wf);
         assert_int_equal(b.ncols, a.ncols);
         assert_true(host > 10); /* the host-side rows are covered */
-        size_t differ = 0;
-        for (size_t i = 0; i < n * a.ncols; i++) differ += b.wf[i] != (float)a.w[i];
-        printf("  fp32 %s%s, float storage: %zu of %zu values differ (%zu host rows)\n",
+        size_t differ = 0, beyond = 0;
+        for (size_t i = 0; i < n * a.ncols; i++) {
+            float x = (float)a.w[i];
+            differ += b.wf[i] != x;
+            beyond += b.wf[i] != x && nextafterf(x, b.wf[i]) != b.wf[i];
+        }
+        printf("  fp32 %s%s, float storage: %zu of %zu values differ, %zu by more than an "
+               "ulp (%zu host rows)\n",
                cb_method_name(o.method), run / 2 ? " (global scratch)" : "", differ,
-               n * a.ncols, host);
-        assert_int_equal(differ, 0);
+               n * a.ncols, beyond, host);
+        assert_int_equal(beyond, 0);
+        if (o.method == CB_METHOD_GREEN) assert_int_equal(differ, 0);
         /* fp64 binds ignore the request and store doubles. */
         cb_weights c = {0};
         assert_int_equal(cb_bind_cl(engine, &cage, pts, 64, &o, CB_PREC_FP64, &c, &err), CB_OK);
