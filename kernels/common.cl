@@ -11,6 +11,31 @@
 
 #define CB_PI ((REAL)3.14159265358979323846)
 
+/* The bind kernels' row stores: the nl values of row (ACCT) go to
+ * out[base + l * stride]. OUTT is REAL; fp32 kernels on a device with
+ * doubles write double rows instead when their argument wide is set (what
+ * cb_weights holds unless an fp32 bind asks for float storage), from the
+ * same ACCT values, so either storage holds the same numbers. */
+#if CB_HAS64 && !CB_FP64
+#define CB_STORE_ROW(base, stride, row, nl)                                         \
+    do {                                                                            \
+        if (wide) {                                                                 \
+            __global double *d_ = (__global double *)out + (base);                  \
+            for (uint l_ = 0; l_ < (nl); l_++) d_[(size_t)l_ * (stride)] = row[l_]; \
+        } else {                                                                    \
+            __global OUTT *d_ = out + (base);                                       \
+            for (uint l_ = 0; l_ < (nl); l_++)                                      \
+                d_[(size_t)l_ * (stride)] = (OUTT)row[l_];                          \
+        }                                                                           \
+    } while (0)
+#else
+#define CB_STORE_ROW(base, stride, row, nl)                                         \
+    do {                                                                            \
+        __global OUTT *d_ = out + (base);                                           \
+        for (uint l_ = 0; l_ < (nl); l_++) d_[(size_t)l_ * (stride)] = (OUTT)row[l_]; \
+    } while (0)
+#endif
+
 /* Peak-rate probe: 4 independent FMA chains of REALV per work-item. */
 __kernel void cb_fma_peak(__global REAL *out, uint iters)
 {

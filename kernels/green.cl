@@ -29,7 +29,6 @@
 #define CB_GREEN_HELPERS
 #define CB_GCAT2(a, b) a##b
 #define CB_GCAT(a, b) CB_GCAT2(a, b)
-#define CB_GOUTV CB_GCAT(OUTT, VW)
 #define CB_GACCV CB_GCAT(ACCT, VW)
 #if CB_FP64
 #define CB_AS_INTV CB_GCAT(as_long, VW)
@@ -130,7 +129,8 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                               uint nv, __global const REAL *fd, __global const REAL *px,
                               __global const REAL *py, __global const REAL *pz,
                               REAL tol_d, REAL eps_e, REAL eps_f, uint cnt,
-                              CB_SCR REAL *scr, __global OUTT *out, __global int *flag)
+                              CB_SCR REAL *scr, __global OUTT *out, __global int *flag,
+                              uint wide)
 {
     CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 5 * (size_t)tm[8 * nt]);
     CB_SCR REAL *fb = wb + (size_t)nv * VW;
@@ -145,8 +145,7 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
         for (uint v = 0; v < nv; v++) wv[v] = (REALV)0;
         const size_t ncols = (size_t)nv + nt, i0 = g * VW;
         const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
-        __global OUTT *o = out + i0 * ncols;
-        __private OUTT row[VW];
+        __private ACCT row[VW];
         CB_GACCV all = (CB_GACCV)0;
         MASKV bad = (MASKV)0;
         const REALV one = (REALV)1, zero = (REALV)0;
@@ -226,17 +225,19 @@ __kernel void CB_KN(cb_green)(__global const REAL *cv, __global const uint *tm, 
                 wv[iv[k]] += (pxv * jx[k] + pyv * jy[k] + pzv * jz[k]) * inv2a;
             }
             /* psi_t has this triangle alone: straight into the output rows. */
-            all += CB_GCAT(convert_, CB_GACCV)(psi);
-            VSTOREV(CB_GCAT(convert_, CB_GOUTV)(psi), 0, row);
-            for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + nv + t] = row[l];
+            const CB_GACCV pa = CB_GCAT(convert_, CB_GACCV)(psi);
+            all += pa;
+            VSTOREV(pa, 0, row);
+            CB_STORE_ROW(i0 * ncols + nv + t, ncols, row, nl);
         }
         /* Row by row of the scratch (contiguous), each into its column of the
          * VW output rows; the sums as vector adds. */
         CB_GACCV wn = (CB_GACCV)0;
         for (size_t v = 0; v < nv; v++) {
-            wn += CB_GCAT(convert_, CB_GACCV)(wv[v]);
-            VSTOREV(CB_GCAT(convert_, CB_GOUTV)(wv[v]), 0, row);
-            for (uint l = 0; l < nl; l++) o[(size_t)l * ncols + v] = row[l];
+            const CB_GACCV c = CB_GCAT(convert_, CB_GACCV)(wv[v]);
+            wn += c;
+            VSTOREV(c, 0, row);
+            CB_STORE_ROW(i0 * ncols + v, ncols, row, nl);
         }
         __private ACCT swn[VW], sall[VW];
         VSTOREV(wn, 0, swn);

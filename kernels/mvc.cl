@@ -34,7 +34,7 @@
  *
  * Scratch rows (VW values each): nv weights, nv inverse distances, a
  * spare row, then 4 per edge slot (tm[8 nt] slots: X, theta / |X|). At the
- * end each point's row is normalized and written row-major (OUTT,
+ * end each point's row is normalized and written row-major (CB_STORE_ROW,
  * ncols = nv per point) into out, with flag[i] = 1 for a point the host recomputes in fp64 with the
  * reference: within tol_d of a vertex, within eps_on of a triangle's plane
  * inside it (the surface), near a triangle's plane
@@ -47,8 +47,6 @@
 #define CB_MVC_HELPERS
 #define CB_CAT2(a, b) a##b
 #define CB_CAT(a, b) CB_CAT2(a, b)
-#define CB_OUTV CB_CAT(OUTT, VW)
-#define CB_CONVERT_OUTV CB_CAT(convert_, CB_OUTV)
 #define CB_ACCV CB_CAT(ACCT, VW)
 #define CB_CONVERT_ACCV CB_CAT(convert_, CB_ACCV)
 /* theta / sin theta as a function of c = cos theta in [0, 1]:
@@ -99,7 +97,7 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
                             uint nv, __global const REAL *tf, __global const REAL *px,
                             __global const REAL *py, __global const REAL *pz, REAL tol_d,
                             REAL eps_on, REAL tau_flag, uint cnt, CB_SCR REAL *scr,
-                            __global OUTT *out, __global int *flag, uint raw)
+                            __global OUTT *out, __global int *flag, uint raw, uint wide)
 {
     CB_SCR REAL *wb = scr + CB_SCR_OFFSET(2 * (size_t)nv + 1 + 4 * (size_t)tm[8 * nt]);
     CB_SCR REAL *rb = wb + (size_t)nv * VW, *eb = rb + (size_t)nv * VW + VW;
@@ -206,8 +204,7 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
         CB_ACCV sv = (CB_ACCV)0;
         for (uint v = 0; v < nv; v++) sv += CB_CONVERT_ACCV(wv[v]);
         CB_ACCV fv = sv * CB_CONVERT_ACCV(select(one, zero, bad)); /* bad: 0 */
-        __private ACCT sums[VW];
-        __private OUTT row[VW];
+        __private ACCT sums[VW], row[VW];
         VSTOREV(fv, 0, sums);
         const size_t i0 = g * VW;
         const uint nl = cnt - i0 < VW ? (uint)(cnt - i0) : VW;
@@ -220,10 +217,9 @@ __kernel void CB_KN(cb_mvc)(__global const REAL *cv, __global const uint *tm, ui
         /* Row by row of the scratch (contiguous), each into its column of the
          * VW output rows. */
         const CB_ACCV rs = CB_CAT(vload, VW)(0, sums);
-        __global OUTT *o = out + i0 * nv;
         for (uint v = 0; v < nv; v++) {
-            VSTOREV(CB_CONVERT_OUTV(CB_CONVERT_ACCV(wv[v]) * rs), 0, row);
-            for (uint l = 0; l < nl; l++) o[(size_t)l * nv + v] = row[l];
+            VSTOREV(CB_CONVERT_ACCV(wv[v]) * rs, 0, row);
+            CB_STORE_ROW(i0 * nv + v, nv, row, nl);
         }
     }
 }

@@ -273,13 +273,16 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
     if (rc != CB_OK) return rc;
 
     const int green = opt->method == CB_METHOD_GREEN;
-    /* The kernels write REAL rows. They go straight into out when its
-     * storage has the kernel's precision (fp64, or fp32 stored as
-     * CB_DTYPE_F32), else through a float staging area converted below. */
+    /* The kernels write their rows straight into out: REAL rows (fp64, or
+     * fp32 stored as CB_DTYPE_F32), or double rows from fp32 kernels on a
+     * device with doubles ('wide'). Only an fp32 bind stored as doubles on a
+     * device without them goes through a float staging area converted
+     * below. */
     const int fp64 = prec == CB_PREC_FP64;
     const int store32 = !fp64 && opt->storage == CB_DTYPE_F32;
-    const int direct = fp64 || store32;
-    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = rs;
+    const int wide = !fp64 && !store32 && e->info.fp64;
+    const int direct = fp64 || store32 || wide;
+    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = direct && !store32 ? 8 : 4;
     const size_t nv = cage->nverts, nt = cage->ntris;
     const size_t ncols = nv + (green ? nt : 0);
     const char *stage = green ? "green" : "mvc";
@@ -444,6 +447,8 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
         cl_uint uraw = raw_flag != NULL;
         CB_CL(clSetKernelArg(k, a++, sizeof uraw, &uraw));
     }
+    cl_uint uwide = (cl_uint)wide;
+    CB_CL(clSetKernelArg(k, a++, sizeof uwide, &uwide));
 
     size_t done = 0, reported = 0;
     while (done < npts) {
@@ -491,22 +496,9 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
                                     NULL, NULL, &st);
         CB_CL_ST(st, "clEnqueueMapBuffer");
         mapped_obj = dout;
-        if (!direct) {
-            /* Widened to the doubles asked for. MVC rows, normalized by the
-             * kernel and then rounded to float, are normalized again in
-             * double so that they sum to one to round-off (as the fp64
-             * reference's; flagged rows are zero and redone below). */
-            const int renorm = !green && !raw_flag;
-            for (size_t i = 0; i < cnt; i++) {
-                const float *src = (const float *)mapped + i * ncols;
-                double *d = (double *)dst + i * ncols, sum = 0;
-                for (size_t j = 0; j < ncols; j++) sum += d[j] = (double)src[j];
-                if (renorm && sum != 0) {
-                    const double inv = 1.0 / sum;
-                    for (size_t j = 0; j < ncols; j++) d[j] *= inv;
-                }
-            }
-        }
+        if (!direct)
+            for (size_t i = 0; i < cnt * ncols; i++)
+                ((double *)dst)[i] = (double)((const float *)mapped)[i];
         CB_CL(clEnqueueUnmapMemObject(e->queue, dout, mapped, 0, NULL, NULL));
         mapped = NULL;
         mapped = clEnqueueMapBuffer(e->queue, dflag, CL_TRUE, CL_MAP_READ, 0, cnt * sizeof(cl_int),

@@ -305,18 +305,20 @@ static cb_result compose_source(const cb_cl_engine *e, cb_precision p, unsigned 
     if (!s) return cb_fail(err, CB_ERR_NOMEM, "", 0, -1, "out of memory for kernel source");
     const char *real = p == CB_PREC_FP64 ? "double" : "float";
     const char *mask = p == CB_PREC_FP64 ? "long" : "int";
-    /* Bind results are written in the kernel's precision (OUTT), straight
-     * into cb_weights' doubles or floats; row sums (MVC's normalization,
-     * Green's checks) accumulate in ACCT, double wherever the device has it. */
+    /* Bind rows are written in the kernel's precision (OUTT), or by fp32
+     * kernels on a device with doubles as double rows when asked (their
+     * 'wide' argument), straight into cb_weights' floats or doubles; row sums
+     * (MVC's normalization, Green's checks) accumulate in ACCT, double
+     * wherever the device has it. */
     const int has64 = e->info.fp64;
     len = (size_t)snprintf(s, cap,
                            "%s#define CB_FP64 %d\n#define REAL %s\n#define REALV %s%u\n"
                            "#define MASKV %s%u\n#define VW %u\n#define VLOADV vload%u\n"
                            "#define VSTOREV vstore%u\n#define OUTT %s\n#define ACCT %s\n"
-                           "#define CB_NB %u\n",
+                           "#define CB_HAS64 %d\n#define CB_NB %u\n",
                            has64 ? "#pragma OPENCL EXTENSION cl_khr_fp64 : enable\n" : "",
                            p == CB_PREC_FP64, real, real, vw, mask, vw, vw, vw, vw, real,
-                           has64 ? "double" : "float", nb);
+                           has64 ? "double" : "float", has64, nb);
     for (const cb_embedded_kernel *k = cb_embedded_kernels; k->name; k++) {
         const char *text = k->text;
         size_t tl;

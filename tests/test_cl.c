@@ -222,7 +222,9 @@ static void fp32_reconstruction(cb_method method)
                cb_method_name(method), st ? "f64" : "f32", far_worst, near_worst, pou);
         assert_true(far_worst <= 1e-5);
         assert_true(near_worst <= 1e-4);
-        if (method == CB_METHOD_MVC) assert_true(pou <= (st ? 1e-13 : 1e-5));
+        /* Double rows are normalized in double wherever the device has it. */
+        if (method == CB_METHOD_MVC)
+            assert_true(pou <= (st && engine->info.fp64 ? 1e-13 : 1e-5));
         free(buf);
         cb_weights_free(&w);
     }
@@ -241,11 +243,10 @@ static void fp32_green_reproduces_points_within_bounds(void **state)
     fp32_reconstruction(CB_METHOD_GREEN);
 }
 
-/* An fp32 bind stored as floats holds the rows of the same bind stored as
- * doubles, rounded to float: device rows, rows the fp64 reference redid
- * (near the surface) and Green's exterior rows extended on the host, in both
- * kernel variants. Exactly, except MVC's device rows, which double storage
- * normalizes again in double: within one float ulp. */
+/* An fp32 bind stored as floats holds exactly the rows of the same bind
+ * stored as doubles, rounded to float: device rows, rows the fp64 reference
+ * redid (near the surface) and Green's exterior rows extended on the host,
+ * in both kernel variants. */
 static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
 {
     cb_mesh cage;
@@ -270,18 +271,12 @@ static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
         assert_non_null(b.wf);
         assert_int_equal(b.ncols, a.ncols);
         assert_true(host > 10); /* the host-side rows are covered */
-        size_t differ = 0, beyond = 0;
-        for (size_t i = 0; i < n * a.ncols; i++) {
-            float x = (float)a.w[i];
-            differ += b.wf[i] != x;
-            beyond += b.wf[i] != x && nextafterf(x, b.wf[i]) != b.wf[i];
-        }
-        printf("  fp32 %s%s, float storage: %zu of %zu values differ, %zu by more than an "
-               "ulp (%zu host rows)\n",
+        size_t differ = 0;
+        for (size_t i = 0; i < n * a.ncols; i++) differ += b.wf[i] != (float)a.w[i];
+        printf("  fp32 %s%s, float storage: %zu of %zu values differ (%zu host rows)\n",
                cb_method_name(o.method), run / 2 ? " (global scratch)" : "", differ,
-               n * a.ncols, beyond, host);
-        assert_int_equal(beyond, 0);
-        if (o.method == CB_METHOD_GREEN) assert_int_equal(differ, 0);
+               n * a.ncols, host);
+        assert_int_equal(differ, 0);
         /* fp64 binds ignore the request and store doubles. */
         cb_weights c = {0};
         assert_int_equal(cb_bind_cl(engine, &cage, pts, 64, &o, CB_PREC_FP64, &c, &err), CB_OK);
