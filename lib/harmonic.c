@@ -1009,7 +1009,7 @@ cleanup:
 static int exact_correct(const cb_mesh *cage, const double *p, double *row)
 {
     const size_t nv = cage->nverts;
-    double g[4] = {1, p[0], p[1], p[2]}, a[4][5] = {{0}};
+    double g[4] = {1, p[0], p[1], p[2]}, a[4][4] = {{0}}, lam[4];
     for (size_t i = 0; i < nv; i++) {
         const double *v = cage->verts + 3 * i;
         double ai[4] = {1, v[0], v[1], v[2]}, m = fabs(row[i]) + 1e-4;
@@ -1018,26 +1018,7 @@ static int exact_correct(const cb_mesh *cage, const double *p, double *row)
             for (int c = 0; c < 4; c++) a[r][c] += m * ai[r] * ai[c];
         }
     }
-    for (int r = 0; r < 4; r++) a[r][4] = g[r];
-    for (int c = 0; c < 4; c++) { /* Gaussian elimination, partial pivoting */
-        int piv = c;
-        for (int r = c + 1; r < 4; r++)
-            if (fabs(a[r][c]) > fabs(a[piv][c])) piv = r;
-        if (!(fabs(a[piv][c]) > 1e-300)) return 0;
-        if (piv != c)
-            for (int k = 0; k < 5; k++) {
-                double t = a[c][k];
-                a[c][k] = a[piv][k];
-                a[piv][k] = t;
-            }
-        for (int r = 0; r < 4; r++) {
-            if (r == c) continue;
-            double fct = a[r][c] / a[c][c];
-            for (int k = c; k < 5; k++) a[r][k] -= fct * a[c][k];
-        }
-    }
-    double lam[4];
-    for (int r = 0; r < 4; r++) lam[r] = a[r][4] / a[r][r];
+    if (!cb_solve4(a, g, 1e-300, lam)) return 0;
     for (size_t i = 0; i < nv; i++) {
         const double *v = cage->verts + 3 * i;
         double m = fabs(row[i]) + 1e-4;
@@ -1184,7 +1165,7 @@ static void adj_free(vt_adj *a)
 static int min_change(const cb_mesh *cage, const uint32_t *set, size_t n, const double *mass,
                       const double g[4], double scale, float *val)
 {
-    double a[4][5] = {{0}};
+    double a[4][4] = {{0}}, b[4], lam[4];
     for (size_t s = 0; s < n; s++) {
         const double *v = cage->verts + 3 * (size_t)set[s];
         double ai[4] = {1, v[0] / scale, v[1] / scale, v[2] / scale};
@@ -1192,26 +1173,8 @@ static int min_change(const cb_mesh *cage, const uint32_t *set, size_t n, const 
             for (int c = 0; c < 4; c++) a[r][c] += mass[s] * ai[r] * ai[c];
     }
     double tr = a[0][0] + a[1][1] + a[2][2] + a[3][3];
-    for (int r = 0; r < 4; r++) a[r][4] = r ? g[r] / scale : g[0];
-    for (int c = 0; c < 4; c++) {
-        int piv = c;
-        for (int r = c + 1; r < 4; r++)
-            if (fabs(a[r][c]) > fabs(a[piv][c])) piv = r;
-        if (!(fabs(a[piv][c]) > 1e-9 * tr)) return 0;
-        if (piv != c)
-            for (int k = 0; k < 5; k++) {
-                double t = a[c][k];
-                a[c][k] = a[piv][k];
-                a[piv][k] = t;
-            }
-        for (int r = 0; r < 4; r++) {
-            if (r == c) continue;
-            double f = a[r][c] / a[c][c];
-            for (int k = c; k < 5; k++) a[r][k] -= f * a[c][k];
-        }
-    }
-    double lam[4];
-    for (int r = 0; r < 4; r++) lam[r] = a[r][4] / a[r][r];
+    for (int r = 0; r < 4; r++) b[r] = r ? g[r] / scale : g[0];
+    if (!cb_solve4(a, b, 1e-9 * tr, lam)) return 0;
     for (size_t s = 0; s < n; s++) {
         const double *v = cage->verts + 3 * (size_t)set[s];
         val[set[s]] += (float)(mass[s] * (lam[0] + (lam[1] * v[0] + lam[2] * v[1] + lam[3] * v[2]) / scale));

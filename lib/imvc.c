@@ -468,15 +468,13 @@ static cb_result modified_weights(imvc_ctx *c, const double *pts, size_t n, doub
     return CB_OK;
 }
 
-/* Solves the 4x4 system G x = b by Gaussian elimination with partial pivoting.
- * Returns 0 when singular. */
-static int solve4(double G[4][4], double b[4], double x[4])
+int cb_solve4(double G[4][4], double b[4], double tiny, double x[4])
 {
     for (int k = 0; k < 4; k++) {
         int p = k;
         for (int i = k + 1; i < 4; i++)
             if (fabs(G[i][k]) > fabs(G[p][k])) p = i;
-        if (!(fabs(G[p][k]) > 0)) return 0;
+        if (!(fabs(G[p][k]) > tiny)) return 0;
         if (p != k) {
             for (int j = 0; j < 4; j++) { double t = G[k][j]; G[k][j] = G[p][j]; G[p][j] = t; }
             double t = b[k]; b[k] = b[p]; b[p] = t;
@@ -525,7 +523,7 @@ static int exact_correction(const double *verts, size_t C, const double p[3],
         }
         for (int r = 0; r < 4; r++)
             for (int k = r + 1; k < 4; k++) G[r][k] = G[k][r];
-        if (!solve4(G, res, mu)) return 0;
+        if (!cb_solve4(G, res, 0, mu)) return 0;
         for (size_t j = 0; j < C; j++) {
             double b[4] = {1, (verts[3 * j] - p[0]) / scale, (verts[3 * j + 1] - p[1]) / scale,
                            (verts[3 * j + 2] - p[2]) / scale};
