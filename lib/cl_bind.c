@@ -282,7 +282,7 @@ static cb_result bind_run(cb_cl_engine *e, const cb_mesh *cage, const double *pt
     const int store32 = !fp64 && opt->storage == CB_DTYPE_F32;
     const int wide = !fp64 && !store32 && e->info.fp64;
     const int direct = fp64 || store32 || wide;
-    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = direct && !store32 ? 8 : 4;
+    const size_t rs = fp64 ? sizeof(double) : sizeof(float), os = fp64 || wide ? 8 : 4;
     const size_t nv = cage->nverts, nt = cage->ntris;
     const size_t ncols = nv + (green ? nt : 0);
     const char *stage = green ? "green" : "mvc";
