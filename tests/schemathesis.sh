@@ -40,8 +40,13 @@ SCHEMATHESIS_HOOKS="$here/schemathesis/hooks.py" \
     run "$URL/v1/openapi.yaml" \
     --checks all --max-examples "${CB_ST_EXAMPLES:-30}" "${seed[@]}" \
     --workers 2 --request-timeout 60 --request-retries 2 \
-    --report junit --report-dir "$T/report" 2>&1 | tee "$T/run.log"
-rc=${PIPESTATUS[0]}
+    --report junit --report-dir "$T/report" >"$T/run.log" 2>&1
+rc=$?
+# Schemathesis's own report, less its pytest-style closing rule ("=== 1
+# warning in 17s ==="): that line counts no test case, and CI's reading of
+# the output would take it for a run that tested nothing.  The closing line
+# below counts them.
+grep -vE '^=+ .* in [0-9.]+m?s =+$' "$T/run.log"
 if ! kill -0 "$daemon_pid" 2>/dev/null; then
     echo "schemathesis: cagebindd died during the run" >&2
     tail -n 40 "$T/daemon.log" >&2
@@ -64,7 +69,7 @@ if grep -q 'status=5[0-9][0-9]' "$T/daemon.log"; then
 fi
 # What reached the daemon: requests by route and status.
 echo "schemathesis: requests the daemon answered, by route and status:"
-sed -n 's/.* method=\([A-Z]*\) path=\([^ ]*\) status=\([0-9]*\).*/\1 \2 \3/p' "$T/daemon.log" |
+sed -n 's/.* method="\{0,1\}\([A-Z]*\)"\{0,1\} path="\{0,1\}\([^ "]*\)"\{0,1\} status=\([0-9]*\).*/\1 \2 \3/p' "$T/daemon.log" |
     sed -e 's/sha256:[0-9a-f]\{64\}/{id}/g' -e 's/job-[0-9a-f]\{24\}/{id}/g' -e 's/?.*\( [0-9]*\)$/\1/' |
     awk 'NR == FNR {split("GET HEAD POST DELETE", ms); for (i in ms) ok[ms[i] " " $0] = 1; next}
          ok[$1 " " $2]' <(sed -n 's/^  \(\/.*\):$/\1/p' "$root/docs/openapi.yaml") - |
