@@ -67,6 +67,25 @@ int cmd_bind(int argc, char **argv);
 void cmd_bind_usage(FILE *f);
 int cmd_deform(int argc, char **argv);
 int cmd_measure(int argc, char **argv);
+/* The figures `cagebind measure` prints for a mesh (thesis ch. 5,
+ * docs/REFERENCES.md), shared with `cagebind report`. */
+typedef struct cli_measure_stats {
+    double gauss_abs_mean;    /* mean |angle defect| over the vertices */
+    double dihedral_cos_mean; /* over the interior edges */
+} cli_measure_stats;
+void cli_measure_stats_of(const cb_measures *m, cli_measure_stats *st);
+/* B against A: ratios, and with the same triangles (same) the mean and max
+ * per-element changes (zero otherwise). */
+typedef struct cli_measure_change {
+    int same;
+    double area_ratio, volume_ratio; /* NaN where A's is zero */
+    double gauss_mean, gauss_max;
+    double dihedral_cos_mean, dihedral_cos_max;
+} cli_measure_change;
+void cli_measure_compare(const cb_mesh *a, const cb_measures *ma, const cb_mesh *b,
+                         const cb_measures *mb, cli_measure_change *c);
+/* cagebind report: one self-contained HTML page comparing weight files. */
+int cmd_report(int argc, char **argv);
 int cmd_devices(int argc, char **argv);
 /* Remote mode: the same commands against a cagebindd server. */
 int cli_remote(const char *server, const char *cmd, int argc, char **argv);

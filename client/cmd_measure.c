@@ -15,7 +15,7 @@ typedef struct side {
     cb_mesh mesh;
     cb_measures m;
     cb_histogram hg, hd;
-    double gauss_abs_mean, dih_mean;
+    cli_measure_stats st;
 } side;
 
 static double mean_abs(const double *v, size_t n)
@@ -32,6 +32,36 @@ static double mean(const double *v, size_t n)
     return n ? s / (double)n : 0.0;
 }
 
+void cli_measure_stats_of(const cb_measures *m, cli_measure_stats *st)
+{
+    st->gauss_abs_mean = mean_abs(m->gauss, m->nverts);
+    st->dihedral_cos_mean = mean(m->dihedral_cos, m->nedges);
+}
+
+void cli_measure_compare(const cb_mesh *a, const cb_measures *ma, const cb_mesh *b,
+                         const cb_measures *mb, cli_measure_change *c)
+{
+    int same = a->nverts == b->nverts && a->ntris == b->ntris;
+    for (size_t i = 0; same && i < 3 * a->ntris; i++) same = a->tris[i] == b->tris[i];
+    c->same = same;
+    c->area_ratio = ma->area != 0 ? mb->area / ma->area : NAN;
+    c->volume_ratio = ma->volume != 0 ? mb->volume / ma->volume : NAN;
+    c->gauss_mean = c->gauss_max = c->dihedral_cos_mean = c->dihedral_cos_max = 0;
+    if (!same) return;
+    for (size_t i = 0; i < ma->nverts; i++) {
+        double d = fabs(mb->gauss[i] - ma->gauss[i]);
+        c->gauss_mean += d;
+        if (d > c->gauss_max) c->gauss_max = d;
+    }
+    if (ma->nverts) c->gauss_mean /= (double)ma->nverts;
+    for (size_t i = 0; i < ma->nedges && i < mb->nedges; i++) {
+        double d = fabs(mb->dihedral_cos[i] - ma->dihedral_cos[i]);
+        c->dihedral_cos_mean += d;
+        if (d > c->dihedral_cos_max) c->dihedral_cos_max = d;
+    }
+    if (ma->nedges) c->dihedral_cos_mean /= (double)ma->nedges;
+}
+
 static json_t *hist_json(const cb_histogram *h)
 {
     json_t *c = json_array();
@@ -44,9 +74,9 @@ static json_t *side_json(const side *s)
 {
     return json_pack("{s:s,s:I,s:I,s:f,s:f,s:f,s:f,s:o,s:o}", "path", s->path, "vertices",
                      (json_int_t)s->mesh.nverts, "triangles", (json_int_t)s->mesh.ntris, "area",
-                     s->m.area, "volume", s->m.volume, "gauss_abs_mean", s->gauss_abs_mean,
-                     "dihedral_cos_mean", s->dih_mean, "gauss_histogram", hist_json(&s->hg),
-                     "dihedral_cos_histogram", hist_json(&s->hd));
+                     s->m.area, "volume", s->m.volume, "gauss_abs_mean", s->st.gauss_abs_mean,
+                     "dihedral_cos_mean", s->st.dihedral_cos_mean, "gauss_histogram",
+                     hist_json(&s->hg), "dihedral_cos_histogram", hist_json(&s->hd));
 }
 
 int cmd_measure(int argc, char **argv)
@@ -70,35 +100,18 @@ int cmd_measure(int argc, char **argv)
         if (!r)
             r = cb_histogram_make(s[k].m.dihedral_cos, s[k].m.nedges, -1.0, 1.0, NBINS,
                                   &s[k].hd);
-        if (!r) {
-            s[k].gauss_abs_mean = mean_abs(s[k].m.gauss, s[k].m.nverts);
-            s[k].dih_mean = mean(s[k].m.dihedral_cos, s[k].m.nedges);
-        }
+        if (!r) cli_measure_stats_of(&s[k].m, &s[k].st);
     }
     if (r) {
         rc = cli_report_error(&err, r);
         goto done;
     }
-    int same = s[0].mesh.nverts == s[1].mesh.nverts && s[0].mesh.ntris == s[1].mesh.ntris;
-    for (size_t i = 0; same && i < 3 * s[0].mesh.ntris; i++)
-        same = s[0].mesh.tris[i] == s[1].mesh.tris[i];
-    double area_ratio = s[0].m.area != 0 ? s[1].m.area / s[0].m.area : NAN;
-    double vol_ratio = s[0].m.volume != 0 ? s[1].m.volume / s[0].m.volume : NAN;
-    double dg_mean = 0, dg_max = 0, dd_mean = 0, dd_max = 0;
-    if (same) {
-        for (size_t i = 0; i < s[0].m.nverts; i++) {
-            double d = fabs(s[1].m.gauss[i] - s[0].m.gauss[i]);
-            dg_mean += d;
-            if (d > dg_max) dg_max = d;
-        }
-        if (s[0].m.nverts) dg_mean /= (double)s[0].m.nverts;
-        for (size_t i = 0; i < s[0].m.nedges && i < s[1].m.nedges; i++) {
-            double d = fabs(s[1].m.dihedral_cos[i] - s[0].m.dihedral_cos[i]);
-            dd_mean += d;
-            if (d > dd_max) dd_max = d;
-        }
-        if (s[0].m.nedges) dd_mean /= (double)s[0].m.nedges;
-    }
+    cli_measure_change c;
+    cli_measure_compare(&s[0].mesh, &s[0].m, &s[1].mesh, &s[1].m, &c);
+    int same = c.same;
+    double area_ratio = c.area_ratio, vol_ratio = c.volume_ratio;
+    double dg_mean = c.gauss_mean, dg_max = c.gauss_max, dd_mean = c.dihedral_cos_mean,
+           dd_max = c.dihedral_cos_max;
     if (json) {
         json_t *o = json_pack("{s:o,s:o,s:b,s:f,s:f}", "a", side_json(&s[0]), "b",
                               side_json(&s[1]), "same_connectivity", same, "area_ratio",
@@ -119,9 +132,10 @@ int cmd_measure(int argc, char **argv)
     printf("%-26s %18.9g %18.9g %12.6f\n", "surface area", s[0].m.area, s[1].m.area,
            area_ratio);
     printf("%-26s %18.9g %18.9g %12.6f\n", "volume", s[0].m.volume, s[1].m.volume, vol_ratio);
-    printf("%-26s %18.6g %18.6g\n", "mean |Gaussian curvature|", s[0].gauss_abs_mean,
-           s[1].gauss_abs_mean);
-    printf("%-26s %18.6g %18.6g\n", "mean dihedral cosine", s[0].dih_mean, s[1].dih_mean);
+    printf("%-26s %18.6g %18.6g\n", "mean |Gaussian curvature|", s[0].st.gauss_abs_mean,
+           s[1].st.gauss_abs_mean);
+    printf("%-26s %18.6g %18.6g\n", "mean dihedral cosine", s[0].st.dihedral_cos_mean,
+           s[1].st.dihedral_cos_mean);
     if (same) {
         printf("%-26s mean %.6g, max %.6g\n", "Gaussian curvature change", dg_mean, dg_max);
         printf("%-26s mean %.6g, max %.6g\n", "dihedral cosine change", dd_mean, dd_max);

@@ -4,6 +4,7 @@
  *   cagebind bind MESH CAGE [--method METHOD] [-o W.npy] [--dtype f32|f64] ...
  *   cagebind deform MESH WEIGHTS DEFORMED_CAGE -o OUT.{obj,off,ply,npy}
  *   cagebind measure A B [--json]
+ *   cagebind report MESH --cage CAGE --deformed DEFORMED --weights W ... -o R.html
  *
  * Exit status: 0 success, 2 bad input or usage, 1 internal failure. */
 #include "cli.h"
@@ -46,6 +47,14 @@ static const cli_command commands[] = {
      "  measure A B [--json]\n"
      "      area, volume, curvature and dihedral statistics of two meshes with\n"
      "      the same connectivity, and their ratios (Custodio 2010, ch. 5)\n",
+     NULL, 0},
+    {"report",
+     "  report MESH --cage CAGE --deformed DEFORMED_CAGE --weights W.{npy,npz}\n"
+     "       [--weights W2.{npy,npz} ...] -o REPORT.html [-q|--quiet]\n"
+     "      one self-contained HTML page comparing up to 8 weight files (each with\n"
+     "      its sidecar) on one deformation: rest-pose quality and negativity,\n"
+     "      the deformed model from three views, the measures of 'measure' with\n"
+     "      histograms on shared ranges, and the distances between the results\n",
      NULL, 0},
     {"devices",
      "  devices [--json]\n"
@@ -237,6 +246,7 @@ int main(int argc, char **argv)
     if (strcmp(cmd, "bind") == 0) return cmd_bind(sub_argc, sub_argv);
     if (strcmp(cmd, "deform") == 0) return cmd_deform(sub_argc, sub_argv);
     if (strcmp(cmd, "measure") == 0) return cmd_measure(sub_argc, sub_argv);
+    if (strcmp(cmd, "report") == 0) return cmd_report(sub_argc, sub_argv);
     if (strcmp(cmd, "devices") == 0) return cmd_devices(sub_argc, sub_argv);
     return cli_usage_error("unknown command '%s'", cmd);
 }

@@ -29,6 +29,9 @@ CLANG_FORMAT_MAJOR=14
 TEST_PACKAGES=(
   "clang-format-$CLANG_FORMAT_MAJOR"
   python3-venv
+  # headless browser checks (tests/browser): Chromium driven through its
+  # DevTools protocol over a WebSocket, under pytest
+  chromium python3-websocket python3-pytest
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change
