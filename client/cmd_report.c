@@ -67,8 +67,8 @@ static double tri_area(const double *v, const uint32_t *t)
 /* One weight file: read, checked, measured at rest, applied and measured.
  * Returns 0 or an exit code (message printed). */
 static int run_one(report_run *run, const char *mesh_path, const cb_mesh *mesh,
-                   const char *cage_path, const cb_mesh *cage, const double *cage_def,
-                   int quiet)
+                   const cb_measures *rest, const char *cage_path, const cb_mesh *cage,
+                   const double *cage_def, int quiet)
 {
     const char *path = run->path;
     char side[4096], mh[72], ch[72];
@@ -185,6 +185,7 @@ static int run_one(report_run *run, const char *mesh_path, const cb_mesh *mesh,
     r = cb_measure(&dmesh, &run->m, &err);
     if (r) goto fail;
     cli_measure_stats_of(&run->m, &run->st);
+    cli_measure_compare(mesh, rest, &dmesh, &run->m, &run->ch);
     for (size_t t = 0; t < mesh->ntris; t++) {
         double a0 = tri_area(mesh->verts, mesh->tris + 3 * t);
         run->tri_ratio[t] = a0 > 0 ? tri_area(run->pts, mesh->tris + 3 * t) / a0 : NAN;
@@ -272,7 +273,7 @@ int cmd_report(int argc, char **argv)
     rc = read_deformed(def_path, cage.nverts, &cage_def);
     for (size_t k = 0; !rc && k < nw; k++) {
         runs[k].path = wpaths[k];
-        rc = run_one(&runs[k], a.pos[0], &mesh, cage_path, &cage, cage_def, quiet);
+        rc = run_one(&runs[k], a.pos[0], &mesh, &rest_m, cage_path, &cage, cage_def, quiet);
     }
     if (rc) goto done;
 
