@@ -2,8 +2,8 @@
  * SVG, no script, and a Content-Security-Policy that forbids any fetch.
  * Every number a table shows is in its cell's data-v attribute too, with
  * 17 significant digits, under the name `cagebind measure --json` or the
- * sidecar's quality gives it (data-k). Colours: Okabe & Ito's palette for
- * colour-blind readers (docs/REFERENCES.md). */
+ * sidecar's quality gives it (data-k). Colours: docs/REFERENCES.md: Okabe &
+ * Ito 2008, for colour-blind readers. */
 #include "report.h"
 
 #include <math.h>
@@ -219,7 +219,7 @@ static const view views[3] = {
 };
 
 /* What is drawn of the model: its triangles, or for a big mesh those of a
- * vertex clustering (Rossignac & Borrel 1993) on a g^3 grid over the rest
+ * vertex clustering (docs/REFERENCES.md: Rossignac & Borrel 1993) on a g^3 grid over the rest
  * pose; a cluster sits at the mean of its vertices in each pose. */
 typedef struct drawing {
     size_t ncl;     /* clusters (vertices drawn) */
