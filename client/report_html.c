@@ -493,6 +493,14 @@ static void swatch(FILE *f, const char *colour)
     fprintf(f, "<span class=\"sw\" style=\"background:%s\"></span>", colour);
 }
 
+static void row_head(FILE *f, const report *r, size_t k)
+{
+    fprintf(f, "<tr data-run=\"%zu\"><td>", k);
+    swatch(f, palette[k]);
+    label(f, &r->runs[k], k);
+    fputs("</td>", f);
+}
+
 static void section_inputs(FILE *f, const report *r)
 {
     fputs("<h2 id=\"inputs\">Inputs</h2>\n<table class=\"inputs\">\n<tr><th>model</th><td>", f);
@@ -543,10 +551,7 @@ static void section_quality(FILE *f, const report *r)
           f);
     for (size_t k = 0; k < r->nruns; k++) {
         const cb_quality *q = &r->runs[k].q;
-        fprintf(f, "<tr data-run=\"%zu\"><td>", k);
-        swatch(f, palette[k]);
-        label(f, &r->runs[k], k);
-        fputs("</td>", f);
+        row_head(f, r, k);
         td(f, "pou_max", q->pou_max);
         td(f, "err_max_rel", q->err_max_rel);
         td(f, "err_mean_rel", q->err_mean_rel);
@@ -649,48 +654,54 @@ static double finite_max(const double *v, size_t n)
     return m;
 }
 
+/* Two tables in the manner of the thesis's 5.x: size, then shape. */
 static void section_measures(FILE *f, const report *r)
 {
-    fputs("<h2 id=\"measures\">Surface measures</h2>\n<table class=\"measures\">\n<caption>"
-          "Table 2. The deformed model against the rest pose (Custodio 2010, ch. 5): area and "
-          "volume and their ratios; Gaussian curvature as angle defect per vertex (rad); "
-          "cosine of the dihedral angle per interior edge; changes per element; the extreme "
-          "ratios of triangle areas</caption>\n"
-          "<tr><th>pose</th><th>area</th><th>volume</th><th>area ratio</th><th>volume "
-          "ratio</th>"
-          "<th>mean |K| (rad)</th><th>mean |&#916;K|</th><th>max |&#916;K|</th>"
-          "<th>mean cos &#952;</th><th>mean |&#916;cos &#952;|</th><th>max |&#916;cos "
-          "&#952;|</th>"
-          "<th>min triangle area ratio</th><th>max triangle area ratio</th></tr>\n",
+    fputs("<h2 id=\"measures\">Surface measures</h2>\n<p>The deformed model against the rest "
+          "pose, as <code>cagebind measure</code> computes them (Custodio 2010, ch. 5).</p>\n"
+          "<table class=\"measures\">\n<caption>Table 2. Area and volume (signed, by the "
+          "divergence theorem), their ratios to the rest pose, and the extreme ratios of a "
+          "triangle's area</caption>\n<tr><th>pose</th><th>area</th><th>volume</th>"
+          "<th>area ratio</th><th>volume ratio</th><th>min triangle area ratio</th>"
+          "<th>max triangle area ratio</th></tr>\n<tr data-run=\"rest\"><td>rest pose</td>",
           f);
-    fputs("<tr data-run=\"rest\"><td>rest pose</td>", f);
     td(f, "a.area", r->rest->area);
     td(f, "a.volume", r->rest->volume);
-    fputs("<td></td><td></td>", f);
-    td(f, "a.gauss_abs_mean", r->rest_st.gauss_abs_mean);
-    fputs("<td></td><td></td>", f);
-    td(f, "a.dihedral_cos_mean", r->rest_st.dihedral_cos_mean);
     fputs("<td></td><td></td><td></td><td></td></tr>\n", f);
     for (size_t k = 0; k < r->nruns; k++) {
         const report_run *u = &r->runs[k];
-        fprintf(f, "<tr data-run=\"%zu\"><td>", k);
-        swatch(f, palette[k]);
-        label(f, u, k);
-        fputs("</td>", f);
+        row_head(f, r, k);
         td(f, "b.area", u->m.area);
         td(f, "b.volume", u->m.volume);
         td(f, "area_ratio", u->ch.area_ratio);
         td(f, "volume_ratio", u->ch.volume_ratio);
+        double lo = finite_min(u->tri_ratio, r->mesh->ntris),
+               hi = finite_max(u->tri_ratio, r->mesh->ntris);
+        td(f, "tri_area_ratio.min", isfinite(lo) ? lo : NAN);
+        td(f, "tri_area_ratio.max", isfinite(hi) ? hi : NAN);
+        fputs("</tr>\n", f);
+    }
+    fputs("</table>\n<table class=\"curvature\">\n<caption>Table 3. Gaussian curvature "
+          "K (angle defect at a vertex, rad) and the cosine of the dihedral angle &#952; at an "
+          "interior edge (1 = flat): means over the model, and the mean and largest change "
+          "of a vertex's or an edge's value from the rest pose</caption>\n"
+          "<tr><th>pose</th><th>mean |K| (rad)</th><th>mean |&#916;K| (rad)</th>"
+          "<th>max |&#916;K| (rad)</th><th>mean cos &#952;</th><th>mean |&#916;cos &#952;|</th>"
+          "<th>max |&#916;cos &#952;|</th></tr>\n<tr data-run=\"rest\"><td>rest pose</td>",
+          f);
+    td(f, "a.gauss_abs_mean", r->rest_st.gauss_abs_mean);
+    fputs("<td></td><td></td>", f);
+    td(f, "a.dihedral_cos_mean", r->rest_st.dihedral_cos_mean);
+    fputs("<td></td><td></td></tr>\n", f);
+    for (size_t k = 0; k < r->nruns; k++) {
+        const report_run *u = &r->runs[k];
+        row_head(f, r, k);
         td(f, "b.gauss_abs_mean", u->st.gauss_abs_mean);
         td(f, "gauss_change.mean", u->ch.gauss_mean);
         td(f, "gauss_change.max", u->ch.gauss_max);
         td(f, "b.dihedral_cos_mean", u->st.dihedral_cos_mean);
         td(f, "dihedral_cos_change.mean", u->ch.dihedral_cos_mean);
         td(f, "dihedral_cos_change.max", u->ch.dihedral_cos_max);
-        double lo = finite_min(u->tri_ratio, r->mesh->ntris),
-               hi = finite_max(u->tri_ratio, r->mesh->ntris);
-        td(f, "tri_area_ratio.min", isfinite(lo) ? lo : NAN);
-        td(f, "tri_area_ratio.max", isfinite(hi) ? hi : NAN);
         fputs("</tr>\n", f);
     }
     fputs("</table>\n", f);
@@ -765,7 +776,7 @@ static void section_differences(FILE *f, const report *r)
         fputs("<p>One weight file: nothing to compare.</p>\n", f);
         return;
     }
-    fputs("<table class=\"differences\">\n<caption>Table 3. Distance between the deformed "
+    fputs("<table class=\"differences\">\n<caption>Table 4. Distance between the deformed "
           "models of two runs, per vertex, relative to the bounding-box diagonal of the model "
           "at rest</caption>\n<tr><th>runs</th><th>mean distance / diag</th>"
           "<th>max distance / diag</th><th>max distance</th></tr>\n",

@@ -123,6 +123,8 @@ from page import *
 T = sys.argv[1]
 p = read(T + '/r.html')
 rows = p.tables['measures']
+for run, cells in p.tables['curvature'].items():
+    rows.setdefault(run, {}).update(cells)
 bad = []
 def get(j, key):
     for part in key.split('.'):

@@ -351,6 +351,9 @@ def test_the_report_shows_its_views_plots_and_tables(work):
     # Tables: quality and measures per run, three pairs of differences.
     assert b.eval("document.querySelectorAll('table.quality tr[data-run]').length") == 3
     assert b.eval("document.querySelectorAll('table.measures tr[data-run]').length") == 4
+    assert b.eval("document.querySelectorAll('table.curvature tr[data-run]').length") == 4
+    # Nothing is wider than the page.
+    assert b.eval("document.documentElement.scrollWidth <= window.innerWidth"), "too wide"
     assert b.eval("document.querySelectorAll('table.differences tr[data-pair]').length") == 3
     # The odd file name is text on the page, not markup.
     assert ODD in b.eval("document.body.innerText")
