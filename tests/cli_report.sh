@@ -38,10 +38,16 @@ ellipsoid() {
 }
 ellipsoid 14 20 >"$T/m.obj"
 
-"$CB" bind "$T/m.obj" "$T/cage.obj" --method mvc --engine cpu --dtype f64 -o "$T/mvc.npy" -q &&
-    "$CB" bind "$T/m.obj" "$T/cage.obj" --method green --engine cpu -o "$T/green.npy" -q &&
-    "$CB" bind "$T/m.obj" "$T/cage.obj" --method harmonic --resolution 16 -o "$T/harm.npy" -q &&
-    "$CB" bind "$T/m.obj" "$T/cage.obj" --method mvc --engine cpu --sparse 0.02 -o "$T/sp.npz" -q
+# The CPU engine throughout: the figures compared below do not depend on a
+# device.
+{
+    "$CB" bind "$T/m.obj" "$T/cage.obj" --method mvc --engine cpu --dtype f64 -o "$T/mvc.npy" -q &&
+        "$CB" bind "$T/m.obj" "$T/cage.obj" --method green --engine cpu -o "$T/green.npy" -q &&
+        "$CB" bind "$T/m.obj" "$T/cage.obj" --method harmonic --engine cpu --resolution 16 \
+            -o "$T/harm.npy" -q &&
+        "$CB" bind "$T/m.obj" "$T/cage.obj" --method mvc --engine cpu --sparse 0.02 -o "$T/sp.npz" -q
+} 2>"$T/err"
+check_diag() { cat "$T/err"; }
 check "bind mvc, green, harmonic and sparse mvc" test $? -eq 0
 
 W=("$T/mvc.npy" "$T/green.npy" "$T/harm.npy" "$T/sp.npz")
@@ -284,7 +290,7 @@ check "one weight file: no pairs to compare, and the page says so" \
 
 # A big model is drawn simplified, under the cap, and the caption says how.
 ellipsoid 90 120 >"$T/big.obj"
-"$CB" bind "$T/big.obj" "$T/cage.obj" --method mvc -o "$T/big.npy" -q &&
+"$CB" bind "$T/big.obj" "$T/cage.obj" --method mvc --engine cpu -o "$T/big.npy" -q 2>"$T/err" &&
     "$CB" report "$T/big.obj" --cage "$T/cage.obj" --deformed "$T/bent.obj" --weights "$T/big.npy" \
         -o "$T/big.html" -q
 check "a report of a 21,360-triangle model is written" test $? -eq 0

@@ -288,7 +288,7 @@ def work():
             "-o", j("mvc.npy"), "-q")
         run("bind", j("ellipsoid.obj"), j("cage.obj"), "--method", "green", "--engine", "cpu",
             "-o", j(ODD), "-q")
-        run("bind", j("ellipsoid.obj"), j("cage.obj"), "--method", "harmonic",
+        run("bind", j("ellipsoid.obj"), j("cage.obj"), "--method", "harmonic", "--engine", "cpu",
             "--resolution", "16", "-o", j("harmonic.npy"), "-q")
         run("report", j("ellipsoid.obj"), "--cage", j("cage.obj"), "--deformed", j("bent.obj"),
             "--weights", j("mvc.npy"), "--weights", j(ODD), "--weights", j("harmonic.npy"),
