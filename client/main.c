@@ -50,7 +50,7 @@ static const cli_command commands[] = {
      NULL, 0},
     {"report",
      "  report MESH --cage CAGE --deformed DEFORMED_CAGE --weights W.{npy,npz}\n"
-     "       [--weights W2.{npy,npz} ...] -o REPORT.html [-q|--quiet]\n"
+     "       [--weights|-w W2.{npy,npz} ...] -o REPORT.html [-q|--quiet]\n"
      "      one self-contained HTML page comparing up to 8 weight files (each with\n"
      "      its sidecar) on one deformation: rest-pose quality and negativity,\n"
      "      the deformed model from three views, the measures of 'measure' with\n"

@@ -605,8 +605,10 @@ static cb_result section_views(FILE *f, const report *r)
     for (size_t k = 0; k <= r->nruns; k++) {
         const report_run *u = k ? &r->runs[k - 1] : NULL;
         drawing_place(&d, u ? u->pts : m->verts, m->nverts, count);
-        fprintf(f, "<figure data-run=\"%s%zu\"><div class=\"views\">\n", u ? "" : "rest",
-                u ? k - 1 : 0);
+        if (u)
+            fprintf(f, "<figure data-run=\"%zu\"><div class=\"views\">\n", k - 1);
+        else
+            fputs("<figure data-run=\"rest\"><div class=\"views\">\n", f);
         for (int v = 0; v < 3; v++) {
             fprintf(f, "<div>");
             svg_view(f, &views[v], &fr, &d, order, u ? palette[k - 1] : REST_FILL, r->cage,
