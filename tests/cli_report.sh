@@ -255,6 +255,71 @@ EOF
 check "each histogram has one series per run and the rest pose, over one range, counting every element" \
     test $? -eq 0
 
+# The histograms recomputed from the files: angle defects, dihedral cosines
+# and triangle area ratios of the rest pose and of each deformed file, the
+# shared range as the 0.5th and 99.5th percentiles of all of them pooled,
+# and each series' counts in 24 bins over that range.
+"$PY3" - "$T" <<'EOF' >"$T/why" 2>&1
+import sys, math
+sys.path.insert(0, sys.argv[1])
+from page import *
+T = sys.argv[1]
+p = read(T + '/r.html')
+tris = obj_tris(T + '/m.obj')
+poses = {'-1': obj_verts(T + '/m.obj')}
+for k in range(4):
+    poses[str(k)] = obj_verts('%s/d%d.obj' % (T, k))
+def sub(a, b): return [a[i] - b[i] for i in range(3)]
+def cross(a, b): return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+def dot(a, b): return sum(a[i] * b[i] for i in range(3))
+def norm(a): return math.sqrt(dot(a, a))
+edges = {}
+for t, (a, b, c) in enumerate(tris):
+    for e in ((a, b), (b, c), (c, a)):
+        edges.setdefault(tuple(sorted(e)), []).append(t)
+def measures(v):
+    ang = [0.0] * len(v)
+    nrm, area = [], []
+    for a, b, c in tris:
+        n = cross(sub(v[b], v[a]), sub(v[c], v[a]))
+        l = norm(n)
+        nrm.append([x / l for x in n])
+        area.append(0.5 * l)
+        for i, j, k in ((a, b, c), (b, c, a), (c, a, b)):
+            u, w = sub(v[j], v[i]), sub(v[k], v[i])
+            ang[i] += math.atan2(norm(cross(u, w)), dot(u, w))
+    gauss = [2 * math.pi - x for x in ang]
+    dih = [dot(nrm[ts[0]], nrm[ts[1]]) for ts in edges.values() if len(ts) == 2]
+    return gauss, dih, area
+m = {run: measures(v) for run, v in poses.items()}
+rest_area = m['-1'][2]
+vals = {'gauss': {r: x[0] for r, x in m.items()}, 'dihedral_cos': {r: x[1] for r, x in m.items()},
+        'tri_area_ratio': {r: [a / b for a, b in zip(x[2], rest_area)] for r, x in m.items() if r != '-1'}}
+bad = []
+for key, series in vals.items():
+    pooled = sorted(x for s in series.values() for x in s)
+    n = len(pooled)
+    lo, hi = pooled[math.floor(0.005 * (n - 1))], pooled[math.ceil(0.995 * (n - 1))]
+    h = p.hists[key]
+    plo, phi = float(h['lo']), float(h['hi'])
+    if not (near(lo, plo, 1e-9) and near(hi, phi, 1e-9)):
+        bad.append((key, 'range', lo, plo, hi, phi))
+        continue
+    scale = 24 / (phi - plo)
+    for run, s in series.items():
+        c = [0] * 24
+        for x in s:
+            c[0 if x <= plo else 23 if x >= phi else min(23, int((x - plo) * scale))] += 1
+        diff = sum(abs(a - b) for a, b in zip(c, h['series'][run]))
+        # a value within round-off of a bin edge may fall either side
+        if diff > 2:
+            bad.append((key, run, c, h['series'][run]))
+print(bad)
+sys.exit(1 if bad else 0)
+EOF
+check "the histograms count the files' curvature, dihedral cosines and area ratios over the pooled percentile range" \
+    test $? -eq 0
+
 "$PY3" - "$T" <<'EOF' >"$T/why" 2>&1
 import sys
 sys.path.insert(0, sys.argv[1])
@@ -348,6 +413,14 @@ refused "a deformed cage .npy of the wrong shape" "mvc.npy: expected shape \(8, 
 { head -n 5 "$T/m.obj"; echo 'f 1 2 999'; } >"$T/broken.obj"
 refused "a broken mesh, with its file and line" "broken.obj:6: .*999" \
     "$T/broken.obj" --cage "$T/cage.obj" --deformed "$T/bent.obj" --weights "${W[0]}" -o "$T/bad.html"
+printf 'v 1 2\n' >"$T/short.obj"
+refused "a broken cage, with its file and line" "short.obj:1: vertex has 2 coordinates" \
+    "$T/m.obj" --cage "$T/short.obj" --deformed "$T/bent.obj" --weights "${W[0]}" -o "$T/bad.html"
+refused "a broken deformed cage, with its file and line" "short.obj:1: vertex has 2 coordinates" \
+    "$T/m.obj" --cage "$T/cage.obj" --deformed "$T/short.obj" --weights "${W[0]}" -o "$T/bad.html"
+cp "$T/mvc.npy" "$T/half.npy" && head -c 300 "$T/mvc.json" >"$T/half.json"
+refused "a truncated sidecar, with its file and line" "half.json:[0-9]+: sidecar:" \
+    "${base[@]}" --weights "$T/half.npy" -o "$T/bad.html"
 cp "$T/mvc.npy" "$T/lone.npy"
 refused "weights without a sidecar" "lone.npy: no sidecar .*lone.json" \
     "${base[@]}" --weights "$T/lone.npy" -o "$T/bad.html"
