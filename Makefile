@@ -7,6 +7,7 @@
 #   make alloc-fail       engine calls with the n-th allocation failing (build/sanitize)
 #   make schemathesis     the API fuzzed from docs/openapi.yaml against a real daemon
 #                         (schemathesis from scripts/deps.sh --test)
+#   make blender-addon    the Blender add-on, build/cagebind-blender.zip (client/blender)
 #   make compile_commands.json   the compilation database for clangd / clang-tidy
 #   make bench            build and run the benchmarks (prints tables)
 #   make fuzz             build the libFuzzer targets (clang)
@@ -62,7 +63,7 @@ SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
+.PHONY: all test check sanitize tsan alloc-fail schemathesis bench fuzz blender-addon clean print-compile-commands compile_commands.json
 .SECONDARY:
 all: $(LIBA) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN)
 
@@ -183,6 +184,18 @@ alloc-fail:
 # every check, 0 failures and no 5xx; under a minute on 2 cores.
 schemathesis: $(SERVER)
 	@bash tests/schemathesis.sh $(BUILD)
+
+# The Blender add-on with the Python client package inside it
+# (client/blender, client/python): install build/cagebind-blender.zip from
+# Blender's preferences.
+ADDON_ZIP := build/cagebind-blender.zip
+blender-addon: $(ADDON_ZIP)
+$(ADDON_ZIP): $(wildcard client/blender/cagebind_blender/*.py client/python/cagebind/*.py)
+	@rm -rf build/blender-addon && mkdir -p build/blender-addon/cagebind_blender/cagebind
+	$(Q)cp client/blender/cagebind_blender/*.py build/blender-addon/cagebind_blender/
+	$(Q)cp client/python/cagebind/*.py build/blender-addon/cagebind_blender/cagebind/
+	$(Q)rm -f $@ && cd build/blender-addon && /usr/bin/python3 -m zipfile -c ../$(notdir $@) cagebind_blender
+	@echo "  ZIP     $@"
 
 # One entry per C source, with the flags this Makefile compiles it with.
 compile_commands.json: Makefile
