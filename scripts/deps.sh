@@ -29,6 +29,11 @@ CLANG_FORMAT_MAJOR=14
 TEST_PACKAGES=(
   "clang-format-$CLANG_FORMAT_MAJOR"
   python3-venv
+  # the Python client's tests (client/python: pip install into a venv, pytest)
+  python3-pytest
+  python3-setuptools
+  # the Blender add-on's headless test (tests/blender)
+  blender
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change

@@ -5,7 +5,7 @@
 # Without blender: a failure under CI=true, else skipped with a message.
 set -u
 root=$(cd "$(dirname "$0")/../.." && pwd)
-BUILD=${1:-$root/build/release}
+BUILD=$(cd "${1:-$root/build/release}" && pwd) || exit 1
 BLENDER=${BLENDER:-blender}
 if ! command -v "$BLENDER" >/dev/null; then
     if [ "${CI:-}" = true ]; then

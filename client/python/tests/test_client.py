@@ -227,3 +227,9 @@ def test_a_token_is_sent_as_a_bearer_authorization(daemon, bindings):
     finally:
         proxy.close()
     assert "Authorization: Bearer s3cret" in proxy.requests[0]
+
+
+@pytest.mark.skipif(os.environ.get("CAGEBIND_TEST_INSTALLED") != "1",
+                    reason="run from the source tree")
+def test_the_package_under_test_is_the_pip_installed_one():
+    assert "site-packages" in cagebind.__file__, cagebind.__file__
