@@ -26,7 +26,7 @@ import urllib.request
 
 import bpy
 import numpy as np
-from mathutils import Matrix, Vector
+from mathutils import Vector
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 BUILD = os.environ.get("CAGEBIND_BUILD", os.path.join(ROOT, "build", "release"))

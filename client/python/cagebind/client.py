@@ -297,8 +297,9 @@ class Client:
         except KeyboardInterrupt:
             try:
                 self.cancel(job)
-            finally:
-                raise
+            except (CagebindError, OSError):  # finished meanwhile, or unreachable
+                pass
+            raise
         if job.state != "succeeded":
             err = job.error or {"title": "job " + str(job.state),
                                 "detail": "job %s ended %s" % (job.id, job.state)}

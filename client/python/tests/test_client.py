@@ -1,16 +1,14 @@
 """The Python client against a real cagebindd (CPU engine)."""
 
-import json
 import os
 import subprocess
-import threading
 import time
 
 import numpy as np
 import pytest
 
 import cagebind
-from conftest import BUILD, CuttingProxy, posed_cage, start_daemon
+from conftest import BUILD, ROOT, CuttingProxy, posed_cage
 
 METHODS = {"mvc": {}, "green": {}, "harmonic": {"resolution": 16}, "imvc": {}}
 CLI_FLAGS = {"harmonic": ["--resolution", "16"]}
@@ -233,3 +231,17 @@ def test_a_token_is_sent_as_a_bearer_authorization(daemon, bindings):
                     reason="run from the source tree")
 def test_the_package_under_test_is_the_pip_installed_one():
     assert "site-packages" in cagebind.__file__, cagebind.__file__
+
+
+def test_the_readme_snippet_runs_against_the_daemon(daemon, files, tmp_path, monkeypatch, capsys):
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    section = text.split("\n## From Python\n", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "cagebind.apply(" in code and "http://127.0.0.1:8080" in code
+    for name in ("mesh", "cage"):
+        (tmp_path / ("model.obj" if name == "mesh" else "cage.obj")).write_bytes(
+            open(files[name], "rb").read())
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace("http://127.0.0.1:8080", daemon), "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "422 urn:cagebind:problem:bad-parameter" in out and "job-" in out
