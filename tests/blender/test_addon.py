@@ -213,6 +213,28 @@ def run():
           np.array_equal(np.array([k.co[:] for k in a.data.shape_keys.key_blocks[0].data]),
                          rest["Mvc"]))
 
+    # After a file is opened the weights are fetched again, in the background.
+    core._cache.clear()
+    core._last.clear()
+    check("without cached weights the handler does not wait for them",
+          core.update_object(a) is False and a.cagebind.binding_id in core._fetching)
+    t0 = time.time()
+    while a.cagebind.binding_id not in core._cache and time.time() - t0 < 30:
+        time.sleep(0.02)
+    core._tag_all()  # what the timer the fetch registers runs on the main thread
+    bpy.context.view_layer.update()
+    bpy.context.view_layer.update()
+    check("once fetched, the weights deform the mesh again",
+          np.abs(evaluated(a) - want).max() <= 1e-5 * diag, np.abs(evaluated(a) - want).max())
+    # Binding again at the cage's new pose makes that pose the rest.
+    bpy.context.view_layer.objects.active = b
+    old = b.cagebind.binding_id
+    r = bpy.ops.cagebind.bind("INVOKE_DEFAULT")
+    bpy.context.view_layer.update()
+    check("the Bind button without a window (blender -b) waits; a rebind rests at the new pose",
+          r == {"FINISHED"} and b.cagebind.binding_id not in ("", old)
+          and np.abs(evaluated(b) - rest["Green"]).max() <= 1e-5 * diag, r)
+
     # Moving the cage object moves the bound mesh with it.
     cage.location.z += 0.3
     bpy.context.view_layer.update()

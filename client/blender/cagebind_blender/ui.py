@@ -82,6 +82,8 @@ class CAGEBIND_OT_bind(bpy.types.Operator):
         return self._end(context, task)
 
     def invoke(self, context, event):
+        if context.window is None:  # no event loop (blender -b): wait instead
+            return self.execute(context)
         self._task = self._start(context)
         if self._task is None:
             return {"CANCELLED"}
