@@ -37,7 +37,7 @@ def ply_bytes(vertices, faces=None):
             f = np.asarray(faces)
         except ValueError:  # ragged: polygons of several sizes
             f = None
-        if f is not None and f.ndim == 2 and f.dtype != object:
+        if f is not None and f.ndim == 2 and f.dtype != object and f.shape[1] <= 255:
             polys = f
         elif f is not None and f.size == 0:
             polys = []
@@ -45,11 +45,14 @@ def ply_bytes(vertices, faces=None):
             polys = [np.asarray(p) for p in faces]
     out = io.BytesIO()
     nf = len(polys)
+    # uchar corner counts, uint only when a polygon has more than 255.
+    wide = not isinstance(polys, np.ndarray) and any(p.size > 255 for p in polys)
     out.write(
         (
             "ply\nformat binary_little_endian 1.0\ncomment cagebind python client\n"
             "element vertex %d\nproperty double x\nproperty double y\nproperty double z\n"
-            "element face %d\nproperty list uchar int vertex_indices\nend_header\n" % (n, nf)
+            "element face %d\nproperty list %s int vertex_indices\nend_header\n"
+            % (n, nf, "uint" if wide else "uchar")
         ).encode("ascii")
     )
     out.write(v.tobytes())
@@ -63,15 +66,15 @@ def ply_bytes(vertices, faces=None):
     else:
         for p in polys:
             _check_face(p.reshape(1, -1), n, p.size)
-            out.write(struct.pack("<B", p.size))
+            out.write(struct.pack("<I" if wide else "<B", p.size))
             out.write(np.ascontiguousarray(p, dtype="<i4").tobytes())
     return out.getvalue()
 
 
 def _check_face(f, n, k):
     np = _np()
-    if k < 3 or k > 255:
-        raise ValueError("faces: a face has %d corners (3 to 255 allowed)" % k)
+    if k < 3:
+        raise ValueError("faces: a face has %d corners (at least 3)" % k)
     if not np.issubdtype(f.dtype, np.integer):
         raise ValueError("faces: expected integer indices, got %s" % f.dtype)
     if f.size and (f.min() < 0 or f.max() >= n):

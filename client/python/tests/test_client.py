@@ -46,11 +46,21 @@ def test_a_cage_uploaded_from_arrays_keeps_its_quads_and_gets_a_report(client, f
     assert c.summary["geometry"] == client.upload_cage(files["cage"]).summary["geometry"]
 
 
+def test_a_polygon_of_300_corners_uploads_as_one_face(client):
+    t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+    disc = np.stack([0.5 * np.cos(t), 0.5 * np.sin(t), 0 * t], axis=1)
+    for faces in ([list(range(300))], np.arange(300)[None]):
+        up = client.upload_mesh((disc, faces))
+        assert up.summary["vertices"] == 300 and up.summary["triangles"] == 298
+
+
 def test_ply_bytes_refuses_bad_arrays_before_sending():
     with pytest.raises(ValueError, match=r"vertices: expected shape \(N, 3\)"):
         cagebind.ply_bytes(np.zeros((4, 2)), [[0, 1, 2]])
     with pytest.raises(ValueError, match="outside 0..3"):
         cagebind.ply_bytes(np.zeros((4, 3)), [[0, 1, 4]])
+    with pytest.raises(ValueError, match="2 corners"):
+        cagebind.ply_bytes(np.zeros((4, 3)), [[0, 1, 2], [0, 1]])
     with pytest.raises(ValueError, match="not finite"):
         cagebind.ply_bytes(np.full((4, 3), np.nan), [[0, 1, 2]])
 
