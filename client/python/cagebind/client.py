@@ -355,22 +355,31 @@ class Client:
                     hdrs["Range"] = "bytes=%d-" % sink.offset
                     if etag:
                         hdrs["If-Range"] = etag
-                resp, conn = self._open("GET", path, query, None, hdrs)
+                conn = None
                 try:
+                    resp, conn = self._open("GET", path, query, None, hdrs)
                     if resp.status == 200:
                         sink.restart()
                         etag = resp.getheader("ETag")
                     elif resp.status != 206:
                         raise self._error(resp, resp.read(), "GET", path)
-                    try:
-                        sink.consume(resp)
-                        return sink.result()
-                    except _TRANSPORT_ERRORS:
-                        attempts += 1
-                        if attempts > self.retries:
-                            raise
+                    elif not resp.getheader("Content-Range", "").startswith(
+                            "bytes %d-" % sink.offset):
+                        raise CagebindError(206, "weights: the server resumed at %r, not at "
+                                            "byte %d" % (resp.getheader("Content-Range"),
+                                                         sink.offset), "GET", self.url + path)
+                    sink.consume(resp)
+                    return sink.result()
+                except _TRANSPORT_ERRORS as e:
+                    attempts += 1
+                    if attempts > self.retries:
+                        raise CagebindError(None, "weights: the connection dropped %d times, "
+                                            "the last at byte %d (%s)"
+                                            % (attempts, sink.offset, type(e).__name__),
+                                            "GET", self.url + path) from e
                 finally:
-                    conn.close()
+                    if conn is not None:
+                        conn.close()
         except BaseException:
             sink.abort()
             raise
@@ -397,6 +406,7 @@ class _NpySink:
         self.file = None
 
     def restart(self):
+        self.abort()
         self.__init__(self.path)
 
     def _header(self):

@@ -130,15 +130,14 @@ def posed_cage(cv, frames=None):
 
 
 class CuttingProxy:
-    """A TCP relay (for GET requests) in front of the daemon that, while
-    armed, cuts the answer
-    to the first request whose line contains `needle` after `keep` body
-    bytes; it records every request's head."""
+    """A TCP relay (for GET requests) in front of the daemon that cuts the
+    answers to the first `cuts` requests whose line contains `needle` after
+    `keep` body bytes; it records every request's head."""
 
-    def __init__(self, upstream, needle, keep):
+    def __init__(self, upstream, needle, keep, cuts=1):
         host, port = upstream.split("//")[1].split(":")
         self.up = (host, int(port.rstrip("/")))
-        self.needle, self.keep, self.armed = needle.encode(), keep, True
+        self.needle, self.keep, self.armed = needle.encode(), keep, cuts
         self.requests = []
         self.sock = socket.socket()
         self.sock.bind(("127.0.0.1", 0))
@@ -165,9 +164,9 @@ class CuttingProxy:
                     return
                 head += b
             self.requests.append(head.split(b"\r\n\r\n")[0].decode("latin1"))
-            cut = self.armed and self.needle in head.split(b"\r\n")[0]
+            cut = self.armed > 0 and self.needle in head.split(b"\r\n")[0]
             if cut:
-                self.armed = False
+                self.armed -= 1
             u.sendall(head)
             got, hdr_end = b"", None
             while True:  # GET requests only: nothing more comes from the client

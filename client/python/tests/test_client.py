@@ -228,6 +228,22 @@ def test_a_download_cut_once_resumes_with_range_and_gives_the_same_weights(daemo
     assert "\r\nRange: bytes=1000-\r\n" in heads[1] and "\r\nIf-Range: " in heads[1]
 
 
+def test_a_download_cut_every_time_gives_up_after_the_retries_with_an_error(daemon, bindings,
+                                                                          tmp_path):
+    b = bindings["mvc"]
+    dest = str(tmp_path / "w.npy")
+    proxy = CuttingProxy(daemon, "/weights", keep=100, cuts=10)
+    try:
+        c = cagebind.Client(proxy.url, retries=2)
+        with pytest.raises(cagebind.CagebindError, match="dropped 3 times, the last at byte 300"):
+            c.binding(b.id).weights()
+        with pytest.raises(cagebind.CagebindError, match="dropped 3 times"):
+            c.binding(b.id).weights(out=dest)
+    finally:
+        proxy.close()
+    assert not os.path.exists(dest + ".part") and not os.path.exists(dest)
+
+
 def test_a_token_is_sent_as_a_bearer_authorization(daemon, bindings):
     proxy = CuttingProxy(daemon, "never", keep=0)
     try:
