@@ -188,6 +188,51 @@ def run():
     check("bpy.ops.cagebind.bind() binds with Green", r == {"FINISHED"} and b.cagebind.binding_id,
           (r, b.cagebind.error))
 
+    # The panel and the status bar draw, through a layout that checks every property named.
+    import cagebind_blender.ui as ui
+
+    class Layout:
+        def __init__(self):
+            self.props, self.ops, self.labels = [], [], []
+            self.enabled = True
+
+        def column(self, **kw):
+            return self
+
+        row = column
+
+        def prop(self, data, attr, **kw):
+            assert attr in data.bl_rna.properties, attr
+            self.props.append(attr)
+
+        def operator(self, idname, **kw):
+            mod, name = idname.split(".")
+            assert hasattr(getattr(bpy.ops, mod), name), idname
+            self.ops.append(idname)
+
+        def label(self, text="", **kw):
+            self.labels.append(text)
+
+    class Drawn:
+        layout = None
+
+    for obj, want_ops in ((a, ["cagebind.unbind", "cagebind.bake"]), (c, ["cagebind.bind"])):
+        bpy.context.view_layer.objects.active = obj
+        d = Drawn()
+        d.layout = Layout()
+        ui.CAGEBIND_PT_panel.draw(d, bpy.context)
+        check("the panel of %s draws %s" % (obj.name, ", ".join(want_ops)),
+              d.layout.ops == want_ops and "cage" in d.layout.props and "method" in d.layout.props
+              and (obj != a or any("reconstruction err" in t for t in d.layout.labels)),
+              (d.layout.ops, d.layout.props, d.layout.labels))
+    ui._running["Slow"] = type("T", (), {"message": "solve 40%"})()
+    d = Drawn()
+    d.layout = Layout()
+    ui.draw_status(d, bpy.context)
+    ui._running.clear()
+    check("the status bar draws a running bind's progress",
+          d.layout.props == ["progress"] and d.layout.labels == ["cagebind Slow:"], d.layout.props)
+
     # Move a cage vertex: the handler deforms both meshes.
     cage.data.vertices[6].co = Vector(cage.data.vertices[6].co) + Vector((0.35, 0.25, -0.2))
     cage.data.vertices[1].co = Vector(cage.data.vertices[1].co) * 1.2

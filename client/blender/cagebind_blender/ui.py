@@ -51,6 +51,27 @@ class CagebindObject(bpy.types.PropertyGroup):
     error: StringProperty()
 
 
+# object name -> its running BindTask, for the status bar's progress.
+_running = {}
+
+
+def draw_status(self, context):
+    """Appended to the status bar: a progress bar per running bind."""
+    for name, task in list(_running.items()):
+        obj = bpy.data.objects.get(name)
+        if obj is None:
+            continue
+        row = self.layout.row(align=True)
+        row.label(text="cagebind %s:" % name, icon="MOD_MESHDEFORM")
+        row.prop(obj.cagebind, "progress", text=task.message, slider=True)
+
+
+def _redraw(context):
+    for a in context.screen.areas if context.screen else []:
+        if a.type in ("STATUSBAR", "PROPERTIES"):
+            a.tag_redraw()
+
+
 class CAGEBIND_OT_bind(bpy.types.Operator):
     """Bind this mesh to its cage on the cagebind server (in the background;
     Esc cancels)"""
@@ -92,6 +113,8 @@ class CAGEBIND_OT_bind(bpy.types.Operator):
         wm.progress_begin(0, 100)
         wm.modal_handler_add(self)
         context.object.cagebind.job_state = "running"
+        context.object.cagebind.progress = 0.0
+        _running[self._task.obj_name] = self._task
         return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
@@ -106,18 +129,19 @@ class CAGEBIND_OT_bind(bpy.types.Operator):
         context.window_manager.progress_update(round(100 * t.fraction))
         if context.workspace is not None:
             context.workspace.status_text_set("cagebind: %s; Esc cancels" % t.message)
+        _redraw(context)
         if not t.poll():
             return {"PASS_THROUGH"}
         context.window_manager.event_timer_remove(self._timer)
         context.window_manager.progress_end()
         if context.workspace is not None:
             context.workspace.status_text_set(None)
+        _running.pop(t.obj_name, None)
         return self._end(context, t)
 
     def _end(self, context, task):
         task.finish()
-        for a in context.screen.areas if context.screen else []:
-            a.tag_redraw()
+        _redraw(context)
         if task.state == "succeeded":
             self.report({"INFO"}, "cagebind: bound (%s)" % task.binding.id[:19])
             return {"FINISHED"}
@@ -225,9 +249,11 @@ def register():
     bpy.types.Object.cagebind = PointerProperty(type=CagebindObject)
     bpy.app.handlers.depsgraph_update_post.append(core.on_depsgraph_update)
     bpy.app.handlers.load_post.append(core.on_load)
+    bpy.types.STATUSBAR_HT_header.append(draw_status)
 
 
 def unregister():
+    bpy.types.STATUSBAR_HT_header.remove(draw_status)
     for h, f in ((bpy.app.handlers.depsgraph_update_post, core.on_depsgraph_update),
                  (bpy.app.handlers.load_post, core.on_load)):
         if f in h:
