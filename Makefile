@@ -63,7 +63,7 @@ SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: all test check sanitize tsan alloc-fail schemathesis bench fuzz blender-addon clean print-compile-commands compile_commands.json
+.PHONY: all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
 .SECONDARY:
 all: $(LIBA) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN)
 
@@ -189,6 +189,7 @@ schemathesis: $(SERVER)
 # (client/blender, client/python): install build/cagebind-blender.zip from
 # Blender's preferences.
 ADDON_ZIP := build/cagebind-blender.zip
+.PHONY: blender-addon
 blender-addon: $(ADDON_ZIP)
 $(ADDON_ZIP): $(wildcard client/blender/cagebind_blender/*.py client/python/cagebind/*.py)
 	@rm -rf build/blender-addon && mkdir -p build/blender-addon/cagebind_blender/cagebind
