@@ -338,6 +338,18 @@ def run():
           a.data.shape_keys is None and not a.cagebind.binding_id
           and np.array_equal(evaluated(a), rest["Mvc"]))
 
+    # The README's snippet, on objects of its names.
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    code = text.split("\n## From Blender\n", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    c.name, cage.name = "Sphere", "Cube"
+    c.cagebind.method = "mvc"
+    exec(compile(code, "README.md", "exec"), {})
+    bpy.context.view_layer.update()
+    keys = [k.name for k in c.data.shape_keys.key_blocks] if c.data.shape_keys else []
+    check("the README's Blender snippet binds with Green and bakes",
+          c.cagebind.binding_id and c.cagebind.method == "green" and "cagebind_f0003" in keys,
+          keys)
+
 
 try:
     run()

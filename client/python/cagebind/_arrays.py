@@ -170,6 +170,8 @@ def apply(weights, sidecar, deformed_cage, displacement=False, rest_points=None)
     if not np.all(np.isfinite(v)):
         raise ValueError("deformed_cage: a coordinate is not finite")
     w = weights
+    if displacement and rest_points is None:
+        raise ValueError("displacement=True needs rest_points")
     if w.ndim != 2:
         raise ValueError("weights: expected a 2-d array, got shape %s" % (w.shape,))
     if method == "green":
@@ -188,7 +190,5 @@ def apply(weights, sidecar, deformed_cage, displacement=False, rest_points=None)
     out = np.empty((v.shape[0], w.shape[0], 3))
     _rows(w, rhs, out)
     if displacement:
-        if rest_points is None:
-            raise ValueError("displacement=True needs rest_points")
         out += np.asarray(rest_points, dtype=np.float64)
     return out[0] if single else out

@@ -128,6 +128,22 @@ def test_greens_stretch_matters_a_stretched_cage_moves_the_points(bindings, file
     assert np.abs(rest - files["mesh_v"]).max() < 1e-5
 
 
+@pytest.mark.parametrize("method", ["mvc", "green"])
+def test_apply_as_displacement_adds_w_times_the_cage_motion_to_the_rest_points(bindings, files,
+                                                                              method):
+    b = bindings[method]
+    w = b.weights(dtype="f64")
+    frames = posed_cage(files["cage_v"], frames=2)
+    d = cagebind.apply(w, b.sidecar, frames, displacement=True, rest_points=files["mesh_v"])
+    # Both reproduce the rest points at rest (fp32 weights: to about 1e-7), so they agree.
+    assert np.abs(d - cagebind.apply(w, b.sidecar, frames)).max() < 1e-6
+    rest = cagebind.apply(w, b.sidecar, files["cage_v"], displacement=True,
+                          rest_points=files["mesh_v"])
+    assert np.array_equal(rest, files["mesh_v"])
+    with pytest.raises(ValueError, match="needs rest_points"):
+        cagebind.apply(w, b.sidecar, frames, displacement=True)
+
+
 def test_apply_refuses_a_cage_of_the_wrong_size(bindings):
     b = bindings["mvc"]
     with pytest.raises(ValueError, match=r"expected shape \(8, 3\)"):
