@@ -302,13 +302,45 @@ def run():
     slow.finish()
     check("a canceled bind ends canceled and leaves the object unbound",
           slow.state == "canceled" and not c.cagebind.binding_id, (slow.state, slow.error))
+    # The modal operator's own code, driven by timer and Esc events as Blender's event
+    # loop would (blender -b has none): progress in the status bar, Esc cancels.
+    calls = []
+    wm = type("WM", (), {"progress_update": lambda s, v: calls.append(("progress", v)),
+                         "progress_end": lambda s: calls.append(("end",)),
+                         "event_timer_remove": lambda s, t: calls.append(("timer_removed",))})()
+    ws = type("WS", (), {"status_text_set": lambda s, t: calls.append(("status", t))})()
+    ctx = type("Ctx", (), {"window_manager": wm, "workspace": ws, "screen": None})()
+    op = type("Op", (), {})()
+    op.report = lambda kind, msg: calls.append(("report", sorted(kind)[0], msg))
+    op._end = lambda context, task: ui.CAGEBIND_OT_bind._end(op, context, task)
+    op._task, op._timer = core.BindTask(c).start(), object()
+    ev = lambda t: type("Ev", (), {"type": t})()  # noqa: E731
+    results = [ui.CAGEBIND_OT_bind.modal(op, ctx, ev("MOUSEMOVE"))]
+    t0 = time.time()
+    while op._task.state != "running" and time.time() - t0 < 30:
+        results.append(ui.CAGEBIND_OT_bind.modal(op, ctx, ev("TIMER")))
+        time.sleep(0.05)
+    results.append(ui.CAGEBIND_OT_bind.modal(op, ctx, ev("ESC")))
+    while results[-1] == {"PASS_THROUGH"} and time.time() - t0 < 60:
+        time.sleep(0.05)
+        results.append(ui.CAGEBIND_OT_bind.modal(op, ctx, ev("TIMER")))
+    status = [x[1] for x in calls if x[0] == "status"]
+    check("the modal bind shows its stage in the status bar and Esc cancels it",
+          results[-1] == {"CANCELLED"} and op._task.state == "canceled"
+          and any(t and "Esc cancels" in t for t in status) and status[-1] is None
+          and ("timer_removed",) in calls and ("end",) in calls
+          and calls[-1][:2] == ("report", "WARNING") and not c.cagebind.binding_id,
+          (results[-3:], op._task.state, calls[-4:]))
+
     t0 = time.time()  # a running job stops at its next step
     while time.time() - t0 < 20:
         jobs = json.loads(http("GET", "/v1/jobs"))["jobs"]
         if not any(j["state"] in ("queued", "running") for j in jobs):
             break
         time.sleep(0.1)
-    check("the server canceled its job", [j["state"] for j in jobs].count("canceled") == 1,
+    # (the second bind may have found the first job still stopping and followed it)
+    slow_jobs = [j["state"] for j in jobs if j["method"] == "harmonic"]
+    check("the server canceled the job", slow_jobs and set(slow_jobs) == {"canceled"},
           [j["state"] for j in jobs])
 
     # Bake: the cage object animated over 3 frames, one deform request.
