@@ -382,6 +382,11 @@ def run():
           c.cagebind.binding_id and c.cagebind.method == "green" and "cagebind_f0003" in keys,
           keys)
 
+    bpy.ops.preferences.addon_disable(module="cagebind_blender")
+    check("disabling the add-on removes its handlers and properties",
+          core.on_depsgraph_update not in bpy.app.handlers.depsgraph_update_post
+          and not hasattr(bpy.types.Object, "cagebind"))
+
 
 try:
     run()
