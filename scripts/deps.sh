@@ -31,7 +31,12 @@ TEST_PACKAGES=(
   python3-venv
   # headless browser checks (tests/browser): Chromium driven through its
   # DevTools protocol over a WebSocket, under pytest
-  chromium python3-websocket python3-pytest
+  chromium python3-websocket
+  # the Python client's tests (client/python: pip install into a venv, pytest)
+  python3-pytest
+  python3-setuptools
+  # the Blender add-on's headless test (tests/blender)
+  blender
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change
