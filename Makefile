@@ -10,6 +10,9 @@
 #   make compile_commands.json   the compilation database for clangd / clang-tidy
 #   make bench            build and run the benchmarks (prints tables)
 #   make fuzz             build the libFuzzer targets (clang)
+#   make install          the library (.so and .a), header, pkg-config file,
+#                         binaries and man pages under $(DESTDIR)$(PREFIX)
+#                         (PREFIX=/usr/local); make uninstall removes them
 # config = release (default) | debug | sanitize | tsan;  WERROR=1 turns warnings into errors.
 
 config ?= release
@@ -55,16 +58,45 @@ SUPPORT_OBJ := $(SUPPORT_SRC:%.c=$(BUILD)/%.o)
 TEST_BIN    := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_BIN   := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 
+# The release is CB_VERSION in the public header (what `cagebind version`
+# prints); the soname carries its first number.
+VERSION   := $(shell sed -n 's/^.define CB_VERSION "\([0-9.]*\)".*/\1/p' lib/include/cagebind.h)
+SOVERSION := $(firstword $(subst ., ,$(VERSION)))
+ifeq ($(SOVERSION),)
+$(error no CB_VERSION "N.M.P" in lib/include/cagebind.h)
+endif
+
+# One object tree serves both libraries: position-independent, and with
+# hidden visibility, so that the shared library exports what the public
+# header declares (its declarations are marked default) and nothing else.
+# Debian's compiler makes position-independent executables anyway, so
+# -fPIC costs the static users nothing measurable.
+LIB_CFLAGS := -fPIC -fvisibility=hidden
+
 LIBA    := $(BUILD)/libcagebind.a
+SONAME  := libcagebind.so.$(SOVERSION)
+LIBSO   := $(BUILD)/libcagebind.so.$(VERSION)
+LIBSO_LINKS := $(BUILD)/$(SONAME) $(BUILD)/libcagebind.so
+# Man pages: docs/man/*.[18] with the release and date filled in.
+MAN_SRC   := $(wildcard docs/man/*.[0-9])
+MAN_PAGES := $(MAN_SRC:docs/man/%=$(BUILD)/man/%)
 CLIENT  := $(BUILD)/cagebind
 SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
+.PHONY: install uninstall all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
 .SECONDARY:
-all: $(LIBA) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN)
+all: $(LIBA) $(LIBSO) $(LIBSO_LINKS) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN) $(MAN_PAGES)
+
+$(LIB_OBJ): CFLAGS += $(LIB_CFLAGS)
+# Objects built with other flags (an older tree) are built again.
+$(LIB_OBJ): $(BUILD)/lib-cflags
+$(BUILD)/lib-cflags: FORCE
+	@mkdir -p $(@D)
+	@echo '$(LIB_CFLAGS)' | cmp -s - $@ || echo '$(LIB_CFLAGS)' >$@
+.PHONY: FORCE
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(@D)
@@ -81,11 +113,19 @@ $(BUILD)/gen/kernels.c: $(KERNELS) $(BUILD)/tools/embed
 	$(BUILD)/tools/embed $@ $(KERNELS)
 
 $(BUILD)/gen/kernels.o: $(BUILD)/gen/kernels.c
-	$(CC) $(CPPFLAGS) $(CSTD) $(OPT) -c $< -o $@
+	$(CC) $(CPPFLAGS) $(CSTD) $(OPT) $(LIB_CFLAGS) -c $< -o $@
 
 $(LIBA): $(LIB_OBJ)
 	@rm -f $@
 	$(Q)ar rcs $@ $^
+
+# The shared library links its dependencies itself (-z defs: none left
+# unresolved), so a program needs -lcagebind alone.
+$(LIBSO): $(LIB_OBJ)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) -shared -Wl,-soname,$(SONAME) -Wl,-z,defs $(LDFLAGS) $^ $(LIBS_ENGINE) -o $@
+$(LIBSO_LINKS): $(LIBSO)
+	$(Q)ln -sf $(if $(filter %.so,$@),$(SONAME),$(notdir $<)) $@
 
 $(CLIENT): $(CLIENT_OBJ) $(LIBA)
 	@$(if $(Q),echo "  LD      $@")
@@ -203,6 +243,57 @@ build/fuzz/%: tests/fuzz/%.c $(LIB_SRC) $(BUILD)/gen/kernels.c
 	@mkdir -p $(@D)
 	clang $(CPPFLAGS) $(CSTD) -g -O1 -fsanitize=fuzzer,address,undefined \
 	  $< $(LIB_SRC) $(BUILD)/gen/kernels.c $(LIBS_ENGINE) -o $@
+
+# Man pages carry the release and the date of their source's last change.
+$(BUILD)/man/%: docs/man/% lib/include/cagebind.h
+	@mkdir -p $(@D)
+	$(Q)sed -e 's/@VERSION@/$(VERSION)/g' \
+	  -e "s/@DATE@/$$(date -u -r $< +%Y-%m-%d)/g" $< >$@
+
+# Installation. The kernels are compiled into the library (gen/kernels.c),
+# so nothing but the files below is needed at run time.
+PREFIX     ?= /usr/local
+BINDIR     ?= $(PREFIX)/bin
+LIBDIR     ?= $(PREFIX)/lib
+INCLUDEDIR ?= $(PREFIX)/include
+DATADIR    ?= $(PREFIX)/share/cagebind
+MANDIR     ?= $(PREFIX)/share/man
+PCDIR      ?= $(LIBDIR)/pkgconfig
+INSTALL    ?= install
+# docs/man/NAME.S goes to MANDIR/manS/NAME.S.
+man_dest = $(MANDIR)/man$(subst .,,$(suffix $(1)))/$(notdir $(1))
+MAN_DEST := $(foreach m,$(MAN_SRC),$(call man_dest,$(m)))
+# pkg-config paths below the prefix are written relative to it.
+pc_rel = $(patsubst $(PREFIX)/%,$${prefix}/%,$(1))
+
+$(BUILD)/cagebind.pc: lib/cagebind.pc.in lib/include/cagebind.h Makefile
+	$(Q)sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@LIBDIR@|$(call pc_rel,$(LIBDIR))|' \
+	  -e 's|@INCLUDEDIR@|$(call pc_rel,$(INCLUDEDIR))|' -e 's|@VERSION@|$(VERSION)|' $< >$@
+# The prefix is baked into the .pc file: make it again for every install.
+.PHONY: $(BUILD)/cagebind.pc
+
+INSTALLED := $(BINDIR)/cagebind $(BINDIR)/cagebindd $(INCLUDEDIR)/cagebind.h \
+             $(LIBDIR)/libcagebind.a $(LIBDIR)/$(notdir $(LIBSO)) $(LIBDIR)/$(SONAME) \
+             $(LIBDIR)/libcagebind.so $(PCDIR)/cagebind.pc $(DATADIR)/openapi.yaml \
+             $(MAN_DEST)
+
+install: $(LIBA) $(LIBSO) $(CLIENT) $(SERVER) $(MAN_PAGES) $(BUILD)/cagebind.pc
+	$(INSTALL) -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(LIBDIR) $(DESTDIR)$(INCLUDEDIR) \
+	  $(DESTDIR)$(PCDIR) $(DESTDIR)$(DATADIR) $(addprefix $(DESTDIR),$(sort $(dir $(MAN_DEST))))
+	$(INSTALL) -m 755 $(CLIENT) $(SERVER) $(DESTDIR)$(BINDIR)/
+	$(INSTALL) -m 644 lib/include/cagebind.h $(DESTDIR)$(INCLUDEDIR)/
+	$(INSTALL) -m 644 $(LIBA) $(DESTDIR)$(LIBDIR)/
+	$(INSTALL) -m 755 $(LIBSO) $(DESTDIR)$(LIBDIR)/
+	ln -sf $(notdir $(LIBSO)) $(DESTDIR)$(LIBDIR)/$(SONAME)
+	ln -sf $(SONAME) $(DESTDIR)$(LIBDIR)/libcagebind.so
+	$(INSTALL) -m 644 $(BUILD)/cagebind.pc $(DESTDIR)$(PCDIR)/
+	$(INSTALL) -m 644 docs/openapi.yaml $(DESTDIR)$(DATADIR)/
+	for m in $(MAN_PAGES); do \
+	  $(INSTALL) -m 644 $$m $(DESTDIR)$(MANDIR)/man$${m##*.}/ || exit 1; done
+
+uninstall:
+	rm -f $(addprefix $(DESTDIR),$(INSTALLED))
+	-rmdir $(DESTDIR)$(DATADIR) 2>/dev/null
 
 clean:
 	rm -rf build

@@ -1012,7 +1012,7 @@ static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
 
 static char *load_openapi(const cbd_config *cfg)
 {
-    char cands[4][1200];
+    char cands[5][1200];
     int n = 0;
     if (cfg->openapi[0]) {
         snprintf(cands[n++], sizeof cands[0], "%s", cfg->openapi);
@@ -1025,6 +1025,8 @@ static char *load_openapi(const cbd_config *cfg)
             exe[len] = 0;
             char *slash = strrchr(exe, '/');
             if (slash) *slash = 0;
+            /* PREFIX/bin/cagebindd as make install lays it out */
+            snprintf(cands[n++], sizeof cands[0], "%s/../share/cagebind/openapi.yaml", exe);
             /* build/<cfg>/cagebindd or build/<cfg>/tests/test_api */
             snprintf(cands[n++], sizeof cands[0], "%s/../../docs/openapi.yaml", exe);
             snprintf(cands[n++], sizeof cands[0], "%s/../../../docs/openapi.yaml", exe);

@@ -22,7 +22,16 @@
 extern "C" {
 #endif
 
+/* Every declaration below is the interface of libcagebind.so, which is built
+ * with hidden visibility: this marks them, and only them, exported. */
+#if defined(__GNUC__) && __GNUC__ >= 4
+#pragma GCC visibility push(default)
+#endif
+
 #define CB_VERSION "0.1.0"
+/* The release of the library linked at run time (CB_VERSION when it was
+ * built): a program built against another header can tell. */
+const char *cb_version(void);
 /* The weights' own version: what a bind computes for given inputs. It goes
  * into binding ids and sidecars and changes only when results change (a
  * new formula, a fixed bug), never with a release that computes the same. */
@@ -1078,6 +1087,10 @@ cb_result cb_bind_stream(const cb_mesh *cage, const double *pts, size_t npts,
  * NaN or infinite (does not apply) is null. */
 char *cb_bind_report_json(const cb_quality *q, const cb_bind_reports *rep,
                           const cb_sparse_report *s);
+
+#if defined(__GNUC__) && __GNUC__ >= 4
+#pragma GCC visibility pop
+#endif
 
 #ifdef __cplusplus
 }

@@ -1,0 +1,6 @@
+#include "cagebind.h"
+
+const char *cb_version(void)
+{
+    return CB_VERSION;
+}
