@@ -29,6 +29,7 @@ CLANG_FORMAT_MAJOR=14
 TEST_PACKAGES=(
   "clang-format-$CLANG_FORMAT_MAJOR"
   python3-venv
+  man-db groff-base   # tests/cli_man.sh renders the man pages
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change

@@ -91,6 +91,34 @@ check "the static program does not need libcagebind.so" \
 (cd "$T" && ./check_static) >"$T/run_static.log" 2>&1
 check "the statically linked program runs" test $? -eq 0
 
+# The README's example, both ways: a model in a cube cage stretched to twice
+# its height (mean value coordinates reproduce a linear map exactly).
+sed -n '/^## As a library/,/^## /p' "$src/README.md" | sed -n '/^```c$/,/^```$/p' | sed '1d;$d' \
+    >"$T/stretch.c"
+check "the README has a C example under 'As a library'" grep -q 'int main' "$T/stretch.c"
+cube_cage "$T/cage.obj"
+printf 'v 0.5 0 0\nv -0.5 0 0\nv 0 0.5 0\nv 0 -0.3 0.2\nv 0.1 0 0.5\nv 0 0.2 -0.5\nf 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\n' >"$T/m.obj"
+# shellcheck disable=SC2046
+"$CC" -std=c11 -Wall -Wextra -Werror $san -o "$T/stretch" "$T/stretch.c" \
+    $(pkg-config --cflags --libs cagebind) 2>"$T/cc.log" &&
+    # shellcheck disable=SC2046
+    "$CC" -std=c11 -Wall -Wextra -Werror $san -o "$T/stretch_static" "$T/stretch.c" \
+        $(pkg-config --cflags --static --libs cagebind | sed 's/-lcagebind\b/-l:libcagebind.a/') \
+        2>>"$T/cc.log"
+check "the README's example builds, shared and static" test $? -eq 0
+stretched() { # OUT.obj: every vertex of m.obj with z doubled
+    awk 'NR == FNR { if ($1 == "v") { n++; x[n] = $2; y[n] = $3; z[n] = $4 } next }
+         $1 == "v" { k++; d = ($2 - x[k])^2 + ($3 - y[k])^2 + ($4 - 2 * z[k])^2
+                     if (d > 1e-24) bad = 1 }
+         END { exit (bad || k != n || n == 0) }' "$T/m.obj" "$1"
+}
+LD_LIBRARY_PATH="$P/lib" "$T/stretch" "$T/cage.obj" "$T/m.obj" "$T/out.obj" 2>"$T/err"
+check "the README's example (shared) writes the model stretched with its cage" stretched "$T/out.obj"
+"$T/stretch_static" "$T/cage.obj" "$T/m.obj" "$T/out_static.obj" 2>"$T/err"
+check "the README's example (static) writes the same" cmp -s "$T/out.obj" "$T/out_static.obj"
+"$T/stretch_static" "$T/cage.obj" "$T/nothing.obj" "$T/out2.obj" 2>"$T/err"
+check "the README's example names a missing file" grep -q "nothing.obj" "$T/err"
+
 # The installed daemon finds its OpenAPI document without the source tree.
 mkdir -p "$T/elsewhere"
 (cd "$T/elsewhere" && exec env -u CB_SOURCE_DIR "$P/bin/cagebindd" --listen 127.0.0.1:0 \
