@@ -244,11 +244,12 @@ build/fuzz/%: tests/fuzz/%.c $(LIB_SRC) $(BUILD)/gen/kernels.c
 	clang $(CPPFLAGS) $(CSTD) -g -O1 -fsanitize=fuzzer,address,undefined \
 	  $< $(LIB_SRC) $(BUILD)/gen/kernels.c $(LIBS_ENGINE) -o $@
 
-# Man pages carry the release and the date of their source's last change.
+# Man pages carry the release and the date of their source's last change
+# (SOURCE_DATE_EPOCH when set, for reproducible builds).
 $(BUILD)/man/%: docs/man/% lib/include/cagebind.h
 	@mkdir -p $(@D)
-	$(Q)sed -e 's/@VERSION@/$(VERSION)/g' \
-	  -e "s/@DATE@/$$(date -u -r $< +%Y-%m-%d)/g" $< >$@
+	$(Q)sed -e 's/@VERSION@/$(VERSION)/g' -e "s/@DATE@/$$(date -u \
+	  $(if $(SOURCE_DATE_EPOCH),-d @$(SOURCE_DATE_EPOCH),-r $<) +%Y-%m-%d)/g" $< >$@
 
 # Installation. The kernels are compiled into the library (gen/kernels.c),
 # so nothing but the files below is needed at run time.
@@ -267,6 +268,7 @@ MAN_DEST := $(foreach m,$(MAN_SRC),$(call man_dest,$(m)))
 pc_rel = $(patsubst $(PREFIX)/%,$${prefix}/%,$(1))
 
 $(BUILD)/cagebind.pc: lib/cagebind.pc.in lib/include/cagebind.h Makefile
+	@mkdir -p $(@D)
 	$(Q)sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@LIBDIR@|$(call pc_rel,$(LIBDIR))|' \
 	  -e 's|@INCLUDEDIR@|$(call pc_rel,$(INCLUDEDIR))|' -e 's|@VERSION@|$(VERSION)|' $< >$@
 # The prefix is baked into the .pc file: make it again for every install.

@@ -69,9 +69,12 @@ check "the installed cagebind prints the same version" \
     $(pkg-config --cflags --libs cagebind) -lm 2>"$T/cc.log"
 check "a program builds with pkg-config --cflags --libs cagebind" test $? -eq 0
 check "the program needs $soname" grep -q "NEEDED.*\[$soname\]" <(readelf -d "$T/check_shared")
+# With an OpenCL device, a bind on it too: from the kernel sources in the
+# library (no kernel directory, no program cache of an earlier run).
 opencl=""
-if [ -n "$("$BUILD/cagebind" devices 2>/dev/null | grep -v '^no ')" ]; then opencl=--opencl; fi
-(cd "$T" && LD_LIBRARY_PATH="$P/lib" ./check_shared $opencl) >"$T/run_shared.log" 2>&1
+if "$BUILD/cagebind" devices 2>/dev/null | grep -q '^[0-9][0-9]*: '; then opencl=--opencl; fi
+(cd "$T" && LD_LIBRARY_PATH="$P/lib" CAGEBIND_CACHE_DIR="$T/cl-cache" \
+    env -u CAGEBIND_KERNEL_DIR ./check_shared $opencl) >"$T/run_shared.log" 2>&1
 rc=$?
 sed -n 's/^\(not \)*ok - /&shared: /p; /^#/p' "$T/run_shared.log" | while read -r l; do echo "$l"; done
 grep -q '^not ok' "$T/run_shared.log" && failed=$((failed + 1))
