@@ -120,10 +120,13 @@ $(LIBA): $(LIB_OBJ)
 	$(Q)ar rcs $@ $^
 
 # The shared library links its dependencies itself (-z defs: none left
-# unresolved), so a program needs -lcagebind alone.
+# unresolved), so a program needs -lcagebind alone. A sanitized one leaves
+# the sanitizer's runtime to the program (clang does not link it into a
+# shared library).
 $(LIBSO): $(LIB_OBJ)
 	@$(if $(Q),echo "  LD      $@")
-	$(Q)$(CC) -shared -Wl,-soname,$(SONAME) -Wl,-z,defs $(LDFLAGS) $^ $(LIBS_ENGINE) -o $@
+	$(Q)$(CC) -shared -Wl,-soname,$(SONAME) $(if $(filter -fsanitize=%,$(OPT)),,-Wl,-z,defs) \
+	  $(LDFLAGS) $^ $(LIBS_ENGINE) -o $@
 $(LIBSO_LINKS): $(LIBSO)
 	$(Q)ln -sf $(if $(filter %.so,$@),$(SONAME),$(notdir $<)) $@
 

@@ -82,6 +82,17 @@ check "the program runs on the installed shared library" test $rc -eq 0
 check "the dynamic loader took the installed library" \
     grep -q "$P/lib/$soname" <(LD_LIBRARY_PATH="$P/lib" ldd "$T/check_shared")
 
+# C++ hosts (plugins of DCC tools) include the same header.
+if command -v "${CXX:-c++}" >/dev/null; then
+    printf '#include <cagebind.h>\n#include <cstring>\nint main() { cb_error e = {}; return e.code != CB_OK || std::strcmp(cb_version(), CB_VERSION) != 0; }\n' \
+        >"$T/host.cc"
+    # shellcheck disable=SC2046
+    "${CXX:-c++}" -std=c++11 -Wall -Wextra -Werror $san -o "$T/host_cxx" "$T/host.cc" \
+        $(pkg-config --cflags --libs cagebind) 2>"$T/cc.log" &&
+        LD_LIBRARY_PATH="$P/lib" "$T/host_cxx"
+    check "a C++ program builds and runs against the installed header and library" test $? -eq 0
+fi
+
 # Static: the archive with what pkg-config --static adds (-l: picks the
 # archive over the shared library next to it).
 # shellcheck disable=SC2046
