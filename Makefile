@@ -298,7 +298,7 @@ install: $(LIBA) $(LIBSO) $(CLIENT) $(SERVER) $(MAN_PAGES) $(BUILD)/cagebind.pc
 
 uninstall:
 	rm -f $(addprefix $(DESTDIR),$(INSTALLED))
-	-rmdir $(DESTDIR)$(DATADIR) 2>/dev/null
+	rmdir $(DESTDIR)$(DATADIR) 2>/dev/null || true
 
 clean:
 	rm -rf build
