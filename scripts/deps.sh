@@ -37,6 +37,7 @@ TEST_PACKAGES=(
   python3-setuptools
   # the Blender add-on's headless test (tests/blender)
   blender
+  man-db groff-base   # tests/cli_man.sh renders the man pages
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change
