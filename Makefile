@@ -50,7 +50,7 @@ BENCH_SRC   := $(wildcard bench/*.c)
 
 LIB_OBJ     := $(LIB_SRC:%.c=$(BUILD)/%.o) $(BUILD)/gen/kernels.o
 CLIENT_OBJ  := $(CLIENT_SRC:%.c=$(BUILD)/%.o)
-SERVER_OBJ  := $(SERVER_SRC:%.c=$(BUILD)/%.o)
+SERVER_OBJ  := $(SERVER_SRC:%.c=$(BUILD)/%.o) $(if $(SERVER_SRC),$(BUILD)/gen/ui_files.o)
 SUPPORT_OBJ := $(SUPPORT_SRC:%.c=$(BUILD)/%.o)
 TEST_BIN    := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_BIN   := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
@@ -82,6 +82,24 @@ $(BUILD)/gen/kernels.c: $(KERNELS) $(BUILD)/tools/embed
 
 $(BUILD)/gen/kernels.o: $(BUILD)/gen/kernels.c
 	$(CC) $(CPPFLAGS) $(CSTD) $(OPT) -c $< -o $@
+
+# The web viewer (server/ui/) and three.js r111 from Debian's libjs-three
+# are embedded into the daemon at build time (docs/ui.md).
+THREE_DIR ?= /usr/share/javascript/three
+UI_SRC    := $(sort $(wildcard server/ui/*.html server/ui/*.js server/ui/*.css))
+UI_THREE  := $(THREE_DIR)/three.min.js $(THREE_DIR)/examples/js/controls/OrbitControls.js
+$(BUILD)/tools/embed_files: lib/tools/embed_files.c
+	@mkdir -p $(@D)
+	$(CC) -std=c11 -O1 -Wall -Wextra $< -o $@
+
+$(BUILD)/gen/ui_files.c: $(UI_SRC) $(BUILD)/tools/embed_files
+	@mkdir -p $(@D)
+	@for f in $(UI_THREE); do [ -f $$f ] || { echo "missing $$f: install libjs-three (scripts/deps.sh) or set THREE_DIR" >&2; exit 1; }; done
+	$(Q)$(BUILD)/tools/embed_files $@ $(foreach f,$(UI_SRC),$(notdir $(f))=$(f)) \
+	  $(foreach f,$(UI_THREE),$(notdir $(f))=$(f))
+
+$(BUILD)/gen/ui_files.o: $(BUILD)/gen/ui_files.c
+	$(Q)$(CC) $(CPPFLAGS) -Iserver $(CSTD) $(OPT) -c $< -o $@
 
 $(LIBA): $(LIB_OBJ)
 	@rm -f $@
@@ -191,7 +209,7 @@ compile_commands.json: Makefile
 print-compile-commands:
 	@python3 scripts/compile-commands.py "$(CURDIR)" "$(CC) $(CPPFLAGS) $(CFLAGS)" \
 	  $(LIB_SRC) $(CLIENT_SRC) $(SERVER_SRC) $(SUPPORT_SRC) $(TEST_SRC) $(BENCH_SRC) \
-	  $(wildcard tests/alloc/*.c) lib/tools/embed.c
+	  $(wildcard tests/alloc/*.c) lib/tools/embed.c lib/tools/embed_files.c
 
 bench: all
 	@bash bench/run.sh $(BUILD)

@@ -435,6 +435,79 @@ static void h_get_cage(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     get_object(rq, rp, 1);
 }
 
+/* GET /v1/{meshes,cages}/{id}/geometry: the positions and triangles a
+ * viewer draws, as JSON arrays ("positions": x0, y0, z0, x1, ...; "indices":
+ * three per triangle). A model's vertices are the rows of its bindings'
+ * weights, in order; a cage is as binds use it (checked and oriented).
+ * Reals are printed with 17 significant digits, so they read back exactly. */
+static void get_geometry(cbd_request *rq, cbd_reply *rp, int is_cage)
+{
+    const char *id = rq->params[0];
+    const char *kind = is_cage ? "cage" : "mesh";
+    cbd_store *store = cbd_server_store(rq->srv);
+    char *summary = NULL, *text = NULL;
+    size_t len = 0;
+    cb_mesh m;
+    cb_error err;
+    memset(&m, 0, sizeof m);
+    memset(&err, 0, sizeof err);
+    int have = valid_id(id) ? cbd_store_object_get(store, is_cage ? "cages" : "meshes", id,
+                                                   &summary, NULL)
+                            : 0;
+    free(summary);
+    if (have <= 0) {
+        cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
+                          "no %s with id %s", kind, id);
+        return;
+    }
+    char etag[100];
+    snprintf(etag, sizeof etag, "%s;geometry", id);
+    if (cbd_etag_matches(rq, etag)) {
+        reply_not_modified(rp, etag);
+        return;
+    }
+    if (cbd_load_mesh_opt(store, id, is_cage, 0, cbd_read_skip(is_cage), &m, NULL, &err) !=
+        CB_OK) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot load the %s %s: %s", kind, id,
+                          err.message);
+        return;
+    }
+    FILE *f = open_memstream(&text, &len);
+    int bad = !f;
+    if (f) {
+        fprintf(f, "{\"id\":\"%s\",\"kind\":\"%s\",\"vertices\":%zu,\"triangles\":%zu,"
+                   "\"positions\":[",
+                id, kind, m.nverts, m.ntris);
+        for (size_t i = 0; i < 3 * m.nverts; i++)
+            fprintf(f, "%s%.17g", i ? "," : "", m.verts[i]);
+        fputs("],\"indices\":[", f);
+        for (size_t i = 0; i < 3 * m.ntris; i++) fprintf(f, "%s%u", i ? "," : "", m.tris[i]);
+        fputs("]}", f);
+        bad = ferror(f);
+        bad |= fclose(f) != 0;
+    }
+    cb_mesh_free(&m);
+    if (bad || !text) {
+        free(text);
+        cbd_reply_problem(rp, rq, 500, "internal", "out of memory");
+        return;
+    }
+    cbd_reply_body(rp, 200, JSON_TYPE, text, len);
+    cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", etag);
+}
+
+static void h_get_mesh_geometry(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    get_geometry(rq, rp, 0);
+}
+
+static void h_get_cage_geometry(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    get_geometry(rq, rp, 1);
+}
+
 static void delete_object(cbd_request *rq, cbd_reply *rp, int is_cage)
 {
     char by[72] = "";
@@ -1941,16 +2014,21 @@ static const cbd_route routes[] = {
     {"GET", "/metrics", h_metrics, 0, 0, NULL},
     {"GET", "/v1/openapi.yaml", h_openapi, 0, 0, NULL},
     {"GET", "/v1/devices", h_devices, 0, 0, NULL},
+    {"GET", "/ui", cbd_h_ui_redirect, 0, 0, "binding,compare,job,test"},
+    {"GET", "/ui/", cbd_h_ui_index, 0, 0, "binding,compare,job,test"},
+    {"GET", "/ui/{file}", cbd_h_ui_file, 0, 0, NULL},
     {"GET", "/v1/meshes", h_list_meshes, 0, 0, "limit,after"},
     {"POST", "/v1/meshes", h_post_mesh, SIZE_MAX, CBD_ROUTE_OFFLOAD, "format"},
     {"GET", "/v1/meshes/{id}", h_get_mesh, 0, 0, "download"},
     {"HEAD", "/v1/meshes/{id}", h_get_mesh, 0, 0, "download"},
     {"DELETE", "/v1/meshes/{id}", h_delete_mesh, 0, 0, NULL},
+    {"GET", "/v1/meshes/{id}/geometry", h_get_mesh_geometry, 0, CBD_ROUTE_OFFLOAD, NULL},
     {"GET", "/v1/cages", h_list_cages, 0, 0, "limit,after"},
     {"POST", "/v1/cages", h_post_cage, SIZE_MAX, CBD_ROUTE_OFFLOAD, "format"},
     {"GET", "/v1/cages/{id}", h_get_cage, 0, 0, "download"},
     {"HEAD", "/v1/cages/{id}", h_get_cage, 0, 0, "download"},
     {"DELETE", "/v1/cages/{id}", h_delete_cage, 0, 0, NULL},
+    {"GET", "/v1/cages/{id}/geometry", h_get_cage_geometry, 0, CBD_ROUTE_OFFLOAD, NULL},
     {"GET", "/v1/bindings", h_list_bindings, 0, 0, "limit,after,mesh,cage,method"},
     {"POST", "/v1/bindings", h_post_binding, BINDING_BODY_LIMIT, CBD_ROUTE_JSON, NULL},
     {"GET", "/v1/bindings/{id}", h_get_binding, 0, 0, NULL},

@@ -462,6 +462,24 @@ typedef struct cbd_route {
 
 const cbd_route *cbd_routes(size_t *n);
 
+/* ----------------------------------------------------------------- ui.c */
+
+/* A file of the web viewer, embedded at build time (lib/tools/embed_files.c
+ * writes the table, which ends with a NULL name). */
+typedef struct cbd_static_file {
+    const char *name; /* "app.js": the part of the path after /ui/ */
+    const char *ctype;
+    const unsigned char *data;
+    size_t size;
+    const char *etag; /* 16 hex digits of the bytes' FNV-1a 64 */
+} cbd_static_file;
+extern const cbd_static_file cbd_static_files[];
+
+/* GET /ui (308 to /ui/), /ui/ (index.html) and /ui/{file}. */
+void cbd_h_ui_redirect(cbd_request *rq, cbd_reply *rp, cbd_engine *eng);
+void cbd_h_ui_index(cbd_request *rq, cbd_reply *rp, cbd_engine *eng);
+void cbd_h_ui_file(cbd_request *rq, cbd_reply *rp, cbd_engine *eng);
+
 const char *cbd_query(const cbd_request *rq, const char *key);
 void cbd_reply_header(cbd_reply *rp, const char *name, const char *fmt, ...) CBD_PRINTF(3, 4);
 /* Takes ownership of body (malloc'ed). */
