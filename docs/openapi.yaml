@@ -121,6 +121,71 @@ paths:
                   workers: {type: integer}
                   version: {type: string}
         "400": {$ref: "#/components/responses/Problem"}
+  /ui:
+    get:
+      operationId: getViewerRedirect
+      tags: [ui]
+      summary: 308 to /ui/ (the page's relative links need the slash), with the same query.
+      parameters:
+        - {$ref: "#/components/parameters/uiBinding"}
+        - {$ref: "#/components/parameters/uiCompare"}
+        - {$ref: "#/components/parameters/uiJob"}
+        - {$ref: "#/components/parameters/uiTest"}
+      responses:
+        "308":
+          description: Permanent redirect to /ui/
+          headers:
+            Location: {required: true, schema: {type: string}}
+        "400": {$ref: "#/components/responses/Problem"}
+  /ui/:
+    get:
+      operationId: getViewer
+      tags: [ui]
+      summary: The web viewer (docs/ui.md), an HTML page over this API.
+      description: |
+        The page and its scripts are embedded in the daemon at build time
+        (three.js r111 from Debian's libjs-three); nothing is loaded from
+        elsewhere (Content-Security-Policy default-src 'self'). The query
+        is read by the page, not the server: binding=ID opens a binding,
+        compare=ID1,ID2 two of the same mesh side by side, job=ID follows a
+        job's progress, test=1 exposes window.__cagebind for browser tests.
+        ETag and Cache-Control: no-cache (revalidated, 304 when unchanged).
+      parameters:
+        - {$ref: "#/components/parameters/uiBinding"}
+        - {$ref: "#/components/parameters/uiCompare"}
+        - {$ref: "#/components/parameters/uiJob"}
+        - {$ref: "#/components/parameters/uiTest"}
+      responses:
+        "200":
+          description: index.html
+          headers:
+            ETag: {required: true, schema: {type: string}}
+          content: {text/html: {schema: {type: string}}}
+        "304": {description: Not modified (If-None-Match)}
+        "400": {$ref: "#/components/responses/Problem"}
+  /ui/{file}:
+    parameters:
+      - name: file
+        in: path
+        required: true
+        description: one of the viewer's files; any other name is 404 (no file system path is ever read)
+        schema: {type: string, enum: [index.html, app.js, style.css, three.min.js, OrbitControls.js]}
+    get:
+      operationId: getViewerFile
+      tags: [ui]
+      summary: A file of the web viewer, with its Content-Type and ETag.
+      responses:
+        "200":
+          description: The file
+          headers:
+            ETag: {required: true, schema: {type: string}}
+          content:
+            text/html: {schema: {type: string}}
+            text/javascript: {schema: {type: string}}
+            text/css: {schema: {type: string}}
+        "304": {description: Not modified (If-None-Match)}
+        "400": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
   /v1/meshes:
     post:
       operationId: createMesh
@@ -205,6 +270,27 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+  /v1/meshes/{id}/geometry:
+    parameters:
+      - {$ref: "#/components/parameters/id"}
+    get:
+      operationId: getMeshGeometry
+      summary: The mesh's positions and triangles as JSON arrays, what a viewer draws.
+      description: |
+        {"id", "kind": "mesh", "vertices": N, "triangles": T, "positions":
+        [x0, y0, z0, x1, ...] (3 N reals, 17 significant digits, so they read
+        back bit for bit), "indices": [a0, b0, c0, ...] (3 T, from 0)}. The
+        vertices are the rows of the mesh's bindings' weights, in order;
+        polygons come triangulated as binds use them. ETag "ID;geometry".
+      responses:
+        "200":
+          description: Geometry
+          headers:
+            ETag: {required: true, schema: {type: string}}
+          content: {application/json: {schema: {$ref: "#/components/schemas/Geometry"}}}
+        "304": {description: Not modified (If-None-Match)}
+        "400": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
   /v1/cages:
     post:
       operationId: createCage
@@ -277,6 +363,27 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+  /v1/cages/{id}/geometry:
+    parameters:
+      - {$ref: "#/components/parameters/id"}
+    get:
+      operationId: getCageGeometry
+      summary: The cage's positions and triangles as JSON arrays, what a viewer draws.
+      description: |
+        {"id", "kind": "cage", "vertices": N, "triangles": T, "positions":
+        [x0, y0, z0, x1, ...] (3 N reals, 17 significant digits, so they read
+        back bit for bit), "indices": [a0, b0, c0, ...] (3 T, from 0)}. The
+        vertices are the rows of the mesh's bindings' weights, in order;
+        polygons come triangulated as binds use them. ETag "ID;geometry".
+      responses:
+        "200":
+          description: Geometry
+          headers:
+            ETag: {required: true, schema: {type: string}}
+          content: {application/json: {schema: {$ref: "#/components/schemas/Geometry"}}}
+        "304": {description: Not modified (If-None-Match)}
+        "400": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
   /v1/bindings:
     post:
       operationId: createBinding
@@ -624,6 +731,10 @@ components:
       name: limit
       in: query
       schema: {type: integer, minimum: 1, maximum: 1000, default: 50}
+    uiBinding: {name: binding, in: query, description: "the page opens this binding (read by the page)", schema: {type: string}}
+    uiCompare: {name: compare, in: query, description: "ID1,ID2: two bindings of one mesh side by side (read by the page)", schema: {type: string}}
+    uiJob: {name: job, in: query, description: "a job whose progress the page follows (read by the page)", schema: {type: string}}
+    uiTest: {name: test, in: query, description: "1: the page exposes window.__cagebind for browser tests", schema: {type: string}}
     dtype:
       name: dtype
       in: query
@@ -821,6 +932,16 @@ components:
         distance: {type: string, enum: [edges, surface], default: edges}
         correction: {type: string, enum: [exact, thesis, none], default: exact}
         surface_subdiv: {type: integer, minimum: 1, maximum: 64, default: 4, description: "distance surface: Steiner segments per cage edge; in the binding id only when given"}
+    Geometry:
+      type: object
+      required: [id, kind, vertices, triangles, positions, indices]
+      properties:
+        id: {$ref: "#/components/schemas/ContentId"}
+        kind: {type: string, enum: [mesh, cage]}
+        vertices: {type: integer, minimum: 1}
+        triangles: {type: integer, minimum: 1}
+        positions: {type: array, items: {type: number}, description: "x, y, z of each vertex, 3 x vertices reals"}
+        indices: {type: array, items: {type: integer, minimum: 0}, description: "three vertex indices (from 0) per triangle"}
     Job:
       type: object
       required: [id, href, state, mesh, cage, method, precision, params, progress, created, started, finished, device, error, cancel_requested, binding]

@@ -475,8 +475,9 @@ static void get_geometry(cbd_request *rq, cbd_reply *rp, int is_cage)
     FILE *f = open_memstream(&text, &len);
     int bad = !f;
     if (f) {
-        fprintf(f, "{\"id\":\"%s\",\"kind\":\"%s\",\"vertices\":%zu,\"triangles\":%zu,"
-                   "\"positions\":[",
+        fprintf(f,
+                "{\"id\":\"%s\",\"kind\":\"%s\",\"vertices\":%zu,\"triangles\":%zu,"
+                "\"positions\":[",
                 id, kind, m.nverts, m.ntris);
         for (size_t i = 0; i < 3 * m.nverts; i++)
             fprintf(f, "%s%.17g", i ? "," : "", m.verts[i]);

@@ -10,8 +10,8 @@
 
 /* The page loads nothing from elsewhere; inline styles are set by the
  * scripts' SVG plots. */
-#define UI_CSP                                                                                 \
-    "default-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "            \
+#define UI_CSP                                                                     \
+    "default-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; " \
     "connect-src 'self'; object-src 'none'; frame-ancestors 'none'; base-uri 'none'"
 
 static const cbd_static_file *find_file(const char *name)
@@ -60,8 +60,8 @@ void cbd_h_ui_redirect(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
             if (part) loc[l++] = '=';
             for (; s && *s && l + 4 < sizeof loc; s++) {
                 unsigned char c = (unsigned char)*s;
-                if ((c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') ||
-                    strchr("-._~:,", c))
+                if ((c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') ||
+                    (c >= 'A' && c <= 'Z') || strchr("-._~:,", c))
                     loc[l++] = (char)c;
                 else
                     l += (size_t)snprintf(loc + l, sizeof loc - l, "%%%02X", c);
