@@ -7,6 +7,8 @@
 #   make alloc-fail       engine calls with the n-th allocation failing (build/sanitize)
 #   make schemathesis     the API fuzzed from docs/openapi.yaml against a real daemon
 #                         (schemathesis from scripts/deps.sh --test)
+#   make browser          the web viewer in headless Chromium (tests/browser/)
+#   make ui-screenshot    regenerates docs/ui.png, the README's screenshot
 #   make compile_commands.json   the compilation database for clangd / clang-tidy
 #   make bench            build and run the benchmarks (prints tables)
 #   make fuzz             build the libFuzzer targets (clang)
@@ -62,7 +64,7 @@ SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
+.PHONY: all test check sanitize tsan alloc-fail schemathesis browser ui-screenshot bench fuzz clean print-compile-commands compile_commands.json
 .SECONDARY:
 all: $(LIBA) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN)
 
@@ -201,6 +203,18 @@ alloc-fail:
 # every check, 0 failures and no 5xx; under a minute on 2 cores.
 schemathesis: $(SERVER)
 	@bash tests/schemathesis.sh $(BUILD)
+
+# The web viewer in headless Chromium (tests/browser/, Debian's chromium and
+# python3-websocket from scripts/deps.sh --test) against a real daemon;
+# screenshots under build/browser/. /usr/bin/python3: Debian's, with numpy.
+PYTHON ?= /usr/bin/python3
+browser: $(SERVER) $(CLIENT)
+	@CB_BUILD=$(BUILD) $(PYTHON) -m pytest -q -p no:cacheprovider tests/browser/test_ui.py -s
+# Regenerates the README's screenshot, docs/ui.png (the compare view).
+ui-screenshot: $(SERVER) $(CLIENT)
+	@CB_BUILD=$(BUILD) CB_UI_PNG=docs/ui.png $(PYTHON) -m pytest -q -p no:cacheprovider \
+	  tests/browser/test_ui.py -s -k compare
+	@echo "docs/ui.png: $$(stat -c %s docs/ui.png) bytes"
 
 # One entry per C source, with the flags this Makefile compiles it with.
 compile_commands.json: Makefile

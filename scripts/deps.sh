@@ -20,6 +20,8 @@ PACKAGES=(
   libcmocka-dev clang libclang-rt-14-dev
   python3 python3-numpy
   curl ca-certificates
+  # three.js r111 for the web viewer, embedded into cagebindd at build time.
+  libjs-three
 )
 
 # The formatter's output changes between major versions, so its major
@@ -29,6 +31,9 @@ CLANG_FORMAT_MAJOR=14
 TEST_PACKAGES=(
   "clang-format-$CLANG_FORMAT_MAJOR"
   python3-venv
+  # The browser tests (tests/browser/): headless Chromium over its DevTools
+  # protocol from Debian's Python.
+  chromium python3-websocket python3-pytest
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change

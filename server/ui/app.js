@@ -188,9 +188,11 @@
     return a.data instanceof Float64Array ? a.data : Float64Array.from(a.data);
   }
 
-  /* Weights x frames above which one edit deforms on the server rather
-   * than in the page (docs/ui.md: measured at 50,000 points). */
-  const SERVER_DEFORM_WEIGHTS = 64e6;
+  /* Points x columns above which an edit deforms on the server rather than
+   * in the page: at 50,000 points the page takes 4.6 ns a weight, the
+   * deform route 20 ms plus 1.8 ns (docs/ui.md), even at 7 million. */
+  const SERVER_DEFORM_WEIGHTS = 7e6;
+  let forceVia = null; /* the test hook's choice: 'js', 'server' or null */
 
   /* Sorted unique edges (a < b) of triangles with the triangles using each,
    * as lib/geom/edges.c builds them. */
@@ -598,15 +600,16 @@
     p.legend.textContent = '';
     const title = L.kind === 'psi' ? 'ψ of cage face ' + L.index : (p.b.green ? 'φ' : 'w') + ' of cage vertex ' + L.index;
     el('span', { class: 'legend-title' }, p.legend, title + ' (column ' + L.column + ')');
-    const svg = el('svg:svg', { width: 330, height: 44, class: 'legend-bar', role: 'img', 'aria-label': 'colour legend' }, p.legend);
+    const svg = el('svg:svg', { width: 360, height: 36, class: 'legend-bar', role: 'img', 'aria-label': 'colour legend' }, p.legend);
     const defs = el('svg:defs', {}, svg);
-    const grad = el('svg:linearGradient', { id: 'vir-' + p.b.id.slice(7, 19) }, defs);
+    const gid = 'vir-' + p.b.id.slice(7, 19);
+    const grad = el('svg:linearGradient', { id: gid }, defs);
     for (let k = 0; k <= 10; k++) el('svg:stop', { offset: k * 10 + '%', 'stop-color': css(viridis(k / 10)) }, grad);
-    el('svg:rect', { x: 60, y: 4, width: 220, height: 14, fill: 'url(#vir-' + p.b.id.slice(7, 19) + ')' }, svg);
-    el('svg:text', { x: 60, y: 34, 'text-anchor': 'middle', class: 'legend-lo' }, svg, fmt(lo));
-    el('svg:text', { x: 280, y: 34, 'text-anchor': 'middle', class: 'legend-max' }, svg, fmt(L.max));
-    el('svg:rect', { x: 4, y: 4, width: 40, height: 14, fill: css(NEGATIVE) }, svg);
-    el('svg:text', { x: 24, y: 34, 'text-anchor': 'middle', class: 'legend-min' }, svg, L.min < 0 ? fmt(L.min) : 'none < 0');
+    el('svg:rect', { x: 4, y: 4, width: 28, height: 14, fill: css(NEGATIVE) }, svg);
+    el('svg:text', { x: 4, y: 31, class: 'legend-min' }, svg, L.min < 0 ? '< 0 (min ' + fmt(L.min) + ')' : 'none < 0');
+    el('svg:rect', { x: 120, y: 4, width: 200, height: 14, fill: 'url(#' + gid + ')' }, svg);
+    el('svg:text', { x: 120, y: 31, 'text-anchor': 'middle', class: 'legend-lo' }, svg, fmt(lo));
+    el('svg:text', { x: 320, y: 31, 'text-anchor': 'middle', class: 'legend-max' }, svg, fmt(L.max));
     el('span', { class: 'legend-range' }, p.legend,
       'min ' + fmt(L.min) + ', max ' + fmt(L.max) + (L.negatives ? ' — ' + L.negatives + ' points negative' : ''));
   }
@@ -636,7 +639,7 @@
     try {
       const results = await Promise.all(
         state.panels.map((p) => {
-          const big = p.b.npoints * p.b.ncols > SERVER_DEFORM_WEIGHTS;
+          const big = forceVia ? forceVia === 'server' : p.b.npoints * p.b.ncols > SERVER_DEFORM_WEIGHTS;
           p.via = big ? 'server' : 'js';
           return big ? deformServer(p.b, cage) : deformJS(p.b, cage);
         }));
@@ -724,9 +727,9 @@
   }
 
   function histPlot(host, title, unit, what, rest, def, ymax, cls) {
-    const W = 330, H = 170, x0 = 44, x1 = W - 10, y0 = 130, y1 = 24;
+    const W = 330, H = 186, x0 = 44, x1 = W - 10, y0 = 130, y1 = 22;
     const svg = el('svg:svg', { width: W, height: H, class: 'plot hist ' + cls, role: 'img', 'aria-label': title }, host);
-    el('svg:text', { x: x0, y: 14, class: 'title' }, svg, title);
+    el('svg:text', { x: 4, y: 14, class: 'title' }, svg, title);
     const n = def.counts.length, bw = (x1 - x0) / n;
     const Y = (c) => y0 - ((y0 - y1) * c) / ymax;
     def.counts.forEach((c, i) => {
@@ -745,10 +748,10 @@
     for (const c of [0, ymax]) el('svg:text', { x: x0 - 4, y: Y(c) + 4, 'text-anchor': 'end', class: 'tick' }, svg, String(c));
     el('svg:text', { x: (x0 + x1) / 2, y: y0 + 27, 'text-anchor': 'middle', class: 'axis' }, svg, unit + ' (values outside in the end bins)');
     el('svg:text', { x: 10, y: (y0 + y1) / 2, transform: 'rotate(-90 10 ' + (y0 + y1) / 2 + ')', 'text-anchor': 'middle', class: 'axis' }, svg, what);
-    el('svg:rect', { x: x1 - 130, y: 20, width: 10, height: 10, fill: DEF_COLOUR }, svg);
-    el('svg:text', { x: x1 - 116, y: 29 }, svg, 'deformed');
-    el('svg:line', { x1: x1 - 60, x2: x1 - 48, y1: 25, y2: 25, stroke: REST_COLOUR, 'stroke-width': 2 }, svg);
-    el('svg:text', { x: x1 - 44, y: 29 }, svg, 'rest');
+    el('svg:rect', { x: x0, y: H - 13, width: 10, height: 10, fill: DEF_COLOUR }, svg);
+    el('svg:text', { x: x0 + 14, y: H - 4 }, svg, 'deformed');
+    el('svg:line', { x1: x0 + 80, x2: x0 + 92, y1: H - 8, y2: H - 8, stroke: REST_COLOUR, 'stroke-width': 2 }, svg);
+    el('svg:text', { x: x0 + 96, y: H - 4 }, svg, 'rest pose');
   }
 
   /* ------------------------------------------------------------- jobs */
@@ -818,6 +821,7 @@
     host.classList.toggle('compare', bs.length > 1);
     state.cage = Float64Array.from(bs[0].restCage);
     state.panels = bs.map((b) => makePanel(b, host));
+    state.panels.forEach(resize); /* each panel's width once all are placed */
     if (bs.some((b) => b.green)) $('tools').classList.add('green');
     window.addEventListener('resize', () => {
       state.panels.forEach(resize);
@@ -868,6 +872,9 @@
         return out;
       },
       jobs: () => state.jobs || [],
+      deformVia: (mode) => {
+        forceVia = mode === 'js' || mode === 'server' ? mode : null;
+      },
     };
 
   main().catch((e) => {

@@ -23,7 +23,12 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import cdp  # noqa: E402
+try:
+    import cdp  # noqa: E402  (needs python3-websocket)
+except ImportError as e:
+    if os.environ.get("CI") == "true":
+        raise
+    pytest.skip("%s (scripts/deps.sh --test)" % e, allow_module_level=True)
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 BUILD = os.path.join(ROOT, os.environ.get("CB_BUILD", "build/release"))
@@ -357,6 +362,22 @@ def test_green_deforms_with_phi_psi_and_stretch_as_the_server_does(browser, daem
     assert_clean(browser, daemon)
 
 
+def test_a_big_model_deforms_through_the_deform_route_with_the_same_result(browser, daemon):
+    open_page(browser, daemon, "binding=" + daemon["green"])
+    browser.evaluate("window.__cagebind.deformVia('server')")
+    cage = daemon["cv"].copy()
+    cage[3] += [-0.2, 0.25, 0.3]
+    browser.requests.clear()
+    browser.evaluate("window.__cagebind.setCageVertex(3, %s)" % json.dumps(list(cage[3])))
+    assert browser.evaluate("window.__cagebind.panels()[0].via") == "server"
+    posts = [r for r in browser.requests if r["method"] == "POST"]
+    assert len(posts) == 1 and "/deform?format=npy&dtype=f64" in posts[0]["url"], posts
+    got = np.array(browser.evaluate("window.__cagebind.positions(0)")).reshape(-1, 3)
+    want = expected_positions(daemon, daemon["green"], cage)
+    assert np.abs(got - want).max() <= 1e-5 * diag(daemon)
+    assert_clean(browser, daemon)
+
+
 def cdp_npy(a):
     a = np.ascontiguousarray(a, "<f8")
     h = "{'descr': '<f8', 'fortran_order': False, 'shape': %s, }" % (tuple(a.shape),)
@@ -375,6 +396,8 @@ def test_compare_shows_both_bindings_with_the_measures_of_cagebind_measure(brows
     cage = daemon["cv"].copy()
     cage[7] += [0.35, 0.3, 0.2]
     browser.evaluate("window.__cagebind.setCageVertex(7, %s)" % json.dumps(list(cage[7])))
+    legends = browser.evaluate("window.__cagebind.pick('phi', 7)")
+    assert [l["column"] for l in legends] == [7, 7]
     panels = browser.evaluate("window.__cagebind.panels()")
     assert [p["method"] for p in panels] == ["mvc", "green"]
     assert browser.evaluate("document.querySelectorAll('.panel svg.hist').length") == 4
