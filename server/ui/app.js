@@ -354,6 +354,9 @@
       el('option', { value: b.id }, sel, label);
       el('option', { value: b.id }, cmp, label);
     }
+    const open = (params.get('compare') || params.get('binding') || '').split(',');
+    sel.value = open[0] || '';
+    cmp.value = open[1] || '';
     const tbody = $('library-body');
     const rows = [];
     for (const m of meshes) rows.push(['mesh', m.id, m.vertices + ' vertices, ' + m.triangles + ' triangles']);
