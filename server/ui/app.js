@@ -818,8 +818,8 @@
     for (const b of bs.slice(1)) {
       if (b.meta.mesh !== bs[0].meta.mesh)
         throw new Error('compare: binding ' + b.id + ' is of mesh ' + b.meta.mesh + ', not ' + bs[0].meta.mesh);
-      if (b.nphi !== bs[0].nphi)
-        throw new Error('compare: binding ' + b.id + ' has a cage of ' + b.nphi + ' vertices, not ' + bs[0].nphi);
+      if (b.restCage.length !== bs[0].restCage.length || b.restCage.some((x, i) => x !== bs[0].restCage[i]))
+        throw new Error('compare: binding ' + b.id + ' is bound to another cage (' + b.meta.cage + ') than ' + bs[0].id + ': one edit cannot apply to both');
     }
     host.classList.toggle('compare', bs.length > 1);
     state.cage = Float64Array.from(bs[0].restCage);

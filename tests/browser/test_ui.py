@@ -452,6 +452,24 @@ def test_a_running_bind_shows_its_progress(browser, daemon):
     assert_clean(browser, daemon)
 
 
+def test_a_bad_link_names_the_problem_on_the_page(browser, daemon):
+    api = daemon["api"]
+    v, f, cv, cf = model_and_cage()
+    other = api.upload("/v1/cages", obj_text(cv * 1.1, cf, "another cage"))
+    bound = api.bind(daemon["mesh"], other, "mvc")
+    nobody = "sha256:" + "0" * 64
+    for query, words in (("binding=" + nobody, "no binding with id " + nobody),
+                         ("compare=%s,%s" % (daemon["mvc"], bound), "is bound to another cage")):
+        browser.console.clear()
+        browser.exceptions.clear()
+        browser.navigate(daemon["base"] + "/ui/?" + query + "&test=1")
+        browser.wait_for("window.__cagebind && window.__cagebind.ready")
+        errors = browser.evaluate("window.__cagebind.errors")
+        assert len(errors) == 1 and words in errors[0], errors
+        assert words in browser.evaluate("document.getElementById('status').textContent")
+        assert browser.exceptions == []
+
+
 def test_the_ui_lists_meshes_cages_and_bindings(browser, daemon):
     open_page(browser, daemon, "binding=" + daemon["mvc"])
     browser.wait_for("document.querySelectorAll('#library-body tr').length >= 4")
