@@ -775,6 +775,7 @@ components:
         GetMesh: {operationId: getMesh, parameters: {id: "$response.body#/id"}}
         HeadMesh: {operationId: headMesh, parameters: {id: "$response.body#/id"}}
         DeleteMesh: {operationId: deleteMesh, parameters: {id: "$response.body#/id"}}
+        GetMeshGeometry: {operationId: getMeshGeometry, parameters: {id: "$response.body#/id"}}
         BindMesh: {operationId: createBinding, requestBody: {mesh: "$response.body#/id"}}
     CageCreated:
       description: Cage summary with its validation report (201 stored now, 200 stored before)
@@ -787,6 +788,7 @@ components:
         GetCage: {operationId: getCage, parameters: {id: "$response.body#/id"}}
         HeadCage: {operationId: headCage, parameters: {id: "$response.body#/id"}}
         DeleteCage: {operationId: deleteCage, parameters: {id: "$response.body#/id"}}
+        GetCageGeometry: {operationId: getCageGeometry, parameters: {id: "$response.body#/id"}}
         BindCage: {operationId: createBinding, requestBody: {cage: "$response.body#/id"}}
     ObjectOrFile:
       description: The summary, or with download=1 the stored file
