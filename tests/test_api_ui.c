@@ -81,7 +81,8 @@ static void the_viewer_is_served_with_its_types_and_etags(void **state)
     char e1[64], e2[64];
     resp a = http("GET", "/ui/app.js", NULL, 0, NULL, NULL),
          b = http("GET", "/ui/style.css", NULL, 0, NULL, NULL);
-    assert_string_not_equal(header(&a, "ETag", e1, sizeof e1), header(&b, "ETag", e2, sizeof e2));
+    assert_string_not_equal(header(&a, "ETag", e1, sizeof e1),
+                            header(&b, "ETag", e2, sizeof e2));
     resp_free(&a);
     resp_free(&b);
 }
@@ -102,7 +103,8 @@ static void the_viewer_reads_its_deep_links_and_refuses_other_parameters(void **
     r = http("GET", "/ui?compare=a,b&binding=x%20y", NULL, 0, NULL, NULL);
     assert_int_equal(r.status, 308);
     char loc[256];
-    assert_string_equal(header(&r, "Location", loc, sizeof loc), "/ui/?compare=a,b&binding=x%20y");
+    assert_string_equal(header(&r, "Location", loc, sizeof loc), "/ui/"
+                                                                 "?compare=a,b&binding=x%20y");
     resp_free(&r);
     r = http("POST", "/ui/", "x", 1, "Content-Type: text/plain", NULL);
     json_decref(assert_problem(&r, 405, "method-not-allowed"));
@@ -124,11 +126,18 @@ static void no_path_outside_the_viewer_files_is_served(void **state)
     resp r = http("GET", "/ui/app.js%00.html", NULL, 0, NULL, NULL);
     char v[128];
     assert_int_equal(r.status, 200);
-    assert_string_equal(header(&r, "Content-Type", v, sizeof v), "text/javascript; charset=utf-8");
+    assert_string_equal(header(&r, "Content-Type", v, sizeof v), "text/javascript; "
+                                                                 "charset=utf-8");
     resp_free(&r);
     /* Sent as is: dot segments and encoded slashes never reach a file. */
-    const char *raw[] = {"/ui/.", "/ui/..", "/ui/../v1/devices", "/ui/../../etc/passwd", "/ui/..%2f..%2fetc%2fpasswd",
-                         "/ui/%2e%2e/%2e%2e/server/ui.c", "/ui/./app.js/..", "/ui//etc/passwd"};
+    const char *raw[] = {"/ui/.",
+                         "/ui/..",
+                         "/ui/../v1/devices",
+                         "/ui/../../etc/passwd",
+                         "/ui/..%2f..%2fetc%2fpasswd",
+                         "/ui/%2e%2e/%2e%2e/server/ui.c",
+                         "/ui/./app.js/..",
+                         "/ui//etc/passwd"};
     for (size_t i = 0; i < sizeof raw / sizeof raw[0]; i++) {
         long st = raw_status(raw[i]);
         if (st != 404) fprintf(stderr, "GET %s: %ld\n", raw[i], st);
@@ -221,7 +230,8 @@ static void geometry_of_an_unknown_or_malformed_id_is_404(void **state)
         json_t *o = assert_problem(&r, 404, "not-found");
         /* The last decodes to a path of no route. */
         if (i < 3)
-            assert_non_null(strstr(detail_of(o), i % 2 ? "no cage with id" : "no mesh with id"));
+            assert_non_null(
+                strstr(detail_of(o), i % 2 ? "no cage with id" : "no mesh with id"));
         json_decref(o);
         resp_free(&r);
     }
@@ -240,7 +250,8 @@ int main(void)
         cmocka_unit_test(geometry_gives_positions_bit_for_bit_and_the_triangles),
         cmocka_unit_test(geometry_of_an_unknown_or_malformed_id_is_404),
     };
-    int failed = cmocka_run_group_tests_name("api_ui", tests, api_main_setup, api_main_teardown);
+    int failed = cmocka_run_group_tests_name("api_ui", tests, api_main_setup,
+                                             api_main_teardown);
     api_done();
     return failed;
 }
