@@ -321,7 +321,9 @@
   /* ---------------------------------------------------------------- UI */
 
   const $ = (id) => document.getElementById(id);
-  const state = { panels: [], cage: null, errors: [], picked: { kind: 'phi', index: 0 }, edits: 0 };
+  /* picked: the column painted, phi of a vertex or (Green) psi of a face;
+   * panels without psi keep showing the last vertex picked. */
+  const state = { panels: [], cage: null, errors: [], picked: { kind: 'phi', index: 0, phi: 0 }, edits: 0 };
   function status(text) {
     $('status').textContent = text;
   }
@@ -559,7 +561,7 @@
 
   /* Paints column phi j (a cage vertex) or psi t (a Green cage face). */
   function pick(kind, index) {
-    state.picked = { kind, index };
+    state.picked = { kind, index, phi: kind === 'phi' ? index : state.picked.phi };
     for (const p of state.panels) paint(p);
     renderAll();
   }
@@ -567,7 +569,10 @@
   function paint(p) {
     const b = p.b;
     let kind = state.picked.kind, index = state.picked.index;
-    if (kind === 'psi' && !b.green) kind = 'phi';
+    if (kind === 'psi' && !b.green) {
+      kind = 'phi';
+      index = state.picked.phi;
+    }
     const col = kind === 'psi' ? b.nphi + index : index;
     if (kind === 'phi' && index >= b.nphi) return;
     let min = Infinity, max = -Infinity;
@@ -800,7 +805,7 @@
       if (e.target.value && ids[0]) location.search = '?compare=' + encodeURIComponent(ids[0]) + ',' + encodeURIComponent(e.target.value);
     });
     $('green-kind').addEventListener('change', (e) => {
-      pick(e.target.value, 0);
+      pick(e.target.value, e.target.value === 'phi' ? state.picked.phi : 0);
     });
     $('reset-cage').addEventListener('click', () => {
       if (!state.panels.length) return;

@@ -396,6 +396,8 @@ def test_compare_shows_both_bindings_with_the_measures_of_cagebind_measure(brows
     cage = daemon["cv"].copy()
     cage[7] += [0.35, 0.3, 0.2]
     browser.evaluate("window.__cagebind.setCageVertex(7, %s)" % json.dumps(list(cage[7])))
+    legends = browser.evaluate("window.__cagebind.pick('psi', 2)")
+    assert [(l["kind"], l["column"]) for l in legends] == [("phi", 0), ("psi", 8 + 2)]
     legends = browser.evaluate("window.__cagebind.pick('phi', 7)")
     assert [l["column"] for l in legends] == [7, 7]
     panels = browser.evaluate("window.__cagebind.panels()")
