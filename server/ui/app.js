@@ -862,6 +862,10 @@
       positions: (k) => Array.from(state.panels[k].deformed),
       rendered: (k) => Array.from(state.panels[k].model.geometry.attributes.position.array),
       vertexScreen: (j, k) => vertexScreen(state.panels[k || 0], j),
+      camera: (k) => {
+        const p = state.panels[k || 0];
+        return { position: p.camera.position.toArray(), target: p.controls.target.toArray() };
+      },
       pick: (kind, index) => {
         pick(kind, index);
         return state.panels.map((p) => p.legendRange);

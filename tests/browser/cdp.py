@@ -287,6 +287,9 @@ class Browser:
             clickCount=1 if kind != "mouseMoved" else 0,
         )
 
+    def wheel(self, x, y, delta_y):
+        self.call("Input.dispatchMouseEvent", type="mouseWheel", x=x, y=y, deltaX=0, deltaY=delta_y)
+
     def drag(self, x0, y0, x1, y1, steps=8):
         self.mouse("mouseMoved", x0, y0, buttons=0)
         self.mouse("mousePressed", x0, y0)

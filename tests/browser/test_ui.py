@@ -437,6 +437,28 @@ def test_compare_shows_both_bindings_with_the_measures_of_cagebind_measure(brows
     assert_clean(browser, daemon)
 
 
+def test_dragging_off_the_cage_orbits_and_the_wheel_zooms_both_panels(browser, daemon):
+    open_page(browser, daemon, "compare=%s,%s" % (daemon["mvc"], daemon["green"]))
+    cam = lambda k: browser.evaluate("window.__cagebind.camera(%d)" % k)  # noqa: E731
+    before = cam(0)
+    r = panel_clip(browser, 0)
+    x, y = r["x"] + 15, r["y"] + r["height"] - 15  # a corner, away from every cage vertex
+    browser.drag(x, y, x + 120, y - 30)
+    after = cam(0)
+    assert np.linalg.norm(np.subtract(after["position"], before["position"])) > 0.05
+    assert np.allclose(after["target"], before["target"])  # orbit: around the same point
+    same = lambda a, b: np.allclose(a["position"], b["position"], atol=1e-9) and np.allclose(a["target"], b["target"], atol=1e-9)  # noqa: E731,E501
+    assert same(cam(1), after), "the other panel's camera did not follow"
+    assert browser.evaluate("window.__cagebind.edits") == 0
+    dist = lambda c: np.linalg.norm(np.subtract(c["position"], c["target"]))  # noqa: E731
+    browser.wheel(r["x"] + r["width"] / 2, r["y"] + r["height"] / 2, -300)
+    browser.wait_for("window.__cagebind.camera(0).position[0] !== %r" % after["position"][0])
+    zoomed = cam(0)
+    assert dist(zoomed) < 0.99 * dist(after)  # one wheel step: a dolly of 0.95
+    assert same(cam(1), zoomed)
+    assert_clean(browser, daemon)
+
+
 def test_a_running_bind_shows_its_progress(browser, daemon):
     api = daemon["api"]
     job = api.json("POST", "/v1/bindings", {"mesh": daemon["mesh"], "cage": daemon["cage"],
