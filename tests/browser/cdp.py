@@ -153,7 +153,13 @@ class Browser:
             self._proc.stderr.close()
         self._proc = None
         if self._dir:
-            shutil.rmtree(self._dir, ignore_errors=True)
+            # Chromium's helper processes may still write a moment after
+            # the browser exits.
+            for _ in range(20):
+                shutil.rmtree(self._dir, ignore_errors=True)
+                if not os.path.exists(self._dir):
+                    break
+                time.sleep(0.1)
             self._dir = None
 
     # ----------------------------------------------------------- protocol
