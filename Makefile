@@ -8,6 +8,8 @@
 #   make schemathesis     the API fuzzed from docs/openapi.yaml against a real daemon
 #                         (schemathesis from scripts/deps.sh --test)
 #   make blender-addon    the Blender add-on, build/cagebind-blender.zip (client/blender)
+#   make browser          the web viewer in headless Chromium (tests/browser/)
+#   make ui-screenshot    regenerates docs/ui.png, the README's screenshot
 #   make compile_commands.json   the compilation database for clangd / clang-tidy
 #   make bench            build and run the benchmarks (prints tables)
 #   make fuzz             build the libFuzzer targets (clang)
@@ -54,7 +56,7 @@ BENCH_SRC   := $(wildcard bench/*.c)
 
 LIB_OBJ     := $(LIB_SRC:%.c=$(BUILD)/%.o) $(BUILD)/gen/kernels.o
 CLIENT_OBJ  := $(CLIENT_SRC:%.c=$(BUILD)/%.o)
-SERVER_OBJ  := $(SERVER_SRC:%.c=$(BUILD)/%.o)
+SERVER_OBJ  := $(SERVER_SRC:%.c=$(BUILD)/%.o) $(if $(SERVER_SRC),$(BUILD)/gen/ui_files.o)
 SUPPORT_OBJ := $(SUPPORT_SRC:%.c=$(BUILD)/%.o)
 TEST_BIN    := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_BIN   := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
@@ -87,7 +89,7 @@ SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: install uninstall all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
+.PHONY: install uninstall all test check sanitize tsan alloc-fail schemathesis browser ui-screenshot bench fuzz clean print-compile-commands compile_commands.json
 .SECONDARY:
 all: $(LIBA) $(LIBSO) $(LIBSO_LINKS) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN) $(MAN_PAGES)
 
@@ -115,6 +117,24 @@ $(BUILD)/gen/kernels.c: $(KERNELS) $(BUILD)/tools/embed
 
 $(BUILD)/gen/kernels.o: $(BUILD)/gen/kernels.c
 	$(CC) $(CPPFLAGS) $(CSTD) $(OPT) $(LIB_CFLAGS) -c $< -o $@
+
+# The web viewer (server/ui/) and three.js r111 from Debian's libjs-three
+# are embedded into the daemon at build time (docs/ui.md).
+THREE_DIR ?= /usr/share/javascript/three
+UI_SRC    := $(sort $(wildcard server/ui/*.html server/ui/*.js server/ui/*.css))
+UI_THREE  := $(THREE_DIR)/three.min.js $(THREE_DIR)/examples/js/controls/OrbitControls.js
+$(BUILD)/tools/embed_files: lib/tools/embed_files.c
+	@mkdir -p $(@D)
+	$(CC) -std=c11 -O1 -Wall -Wextra $< -o $@
+
+$(BUILD)/gen/ui_files.c: $(UI_SRC) $(BUILD)/tools/embed_files
+	@mkdir -p $(@D)
+	@for f in $(UI_THREE); do [ -f $$f ] || { echo "missing $$f: install libjs-three (scripts/deps.sh) or set THREE_DIR" >&2; exit 1; }; done
+	$(Q)$(BUILD)/tools/embed_files $@ $(foreach f,$(UI_SRC),$(notdir $(f))=$(f)) \
+	  $(foreach f,$(UI_THREE),$(notdir $(f))=$(f))
+
+$(BUILD)/gen/ui_files.o: $(BUILD)/gen/ui_files.c
+	$(Q)$(CC) $(CPPFLAGS) -Iserver $(CSTD) $(OPT) -c $< -o $@
 
 $(LIBA): $(LIB_OBJ)
 	@rm -f $@
@@ -241,6 +261,18 @@ $(ADDON_ZIP): $(wildcard client/blender/cagebind_blender/*.py client/python/cage
 	$(Q)rm -f $@ && cd build/blender-addon && /usr/bin/python3 -m zipfile -c ../$(notdir $@) cagebind_blender
 	@echo "  ZIP     $@"
 
+# The web viewer in headless Chromium (tests/browser/, Debian's chromium and
+# python3-websocket from scripts/deps.sh --test) against a real daemon;
+# screenshots under build/browser/. /usr/bin/python3: Debian's, with numpy.
+PYTHON ?= /usr/bin/python3
+browser: $(SERVER) $(CLIENT)
+	@CB_BUILD=$(BUILD) $(PYTHON) -m pytest -q -p no:cacheprovider tests/browser/test_ui.py -s
+# Regenerates the README's screenshot, docs/ui.png (the compare view).
+ui-screenshot: $(SERVER) $(CLIENT)
+	@CB_BUILD=$(BUILD) CB_UI_PNG=docs/ui.png $(PYTHON) -m pytest -q -p no:cacheprovider \
+	  tests/browser/test_ui.py -s -k compare
+	@echo "docs/ui.png: $$(stat -c %s docs/ui.png) bytes"
+
 # One entry per C source, with the flags this Makefile compiles it with.
 compile_commands.json: Makefile
 	@$(MAKE) --no-print-directory -s print-compile-commands >$@.tmp && mv $@.tmp $@
@@ -248,7 +280,7 @@ compile_commands.json: Makefile
 print-compile-commands:
 	@python3 scripts/compile-commands.py "$(CURDIR)" "$(CC) $(CPPFLAGS) $(CFLAGS)" \
 	  $(LIB_SRC) $(CLIENT_SRC) $(SERVER_SRC) $(SUPPORT_SRC) $(TEST_SRC) $(BENCH_SRC) \
-	  $(wildcard tests/alloc/*.c) lib/tools/embed.c
+	  $(wildcard tests/alloc/*.c) lib/tools/embed.c lib/tools/embed_files.c
 
 bench: all
 	@bash bench/run.sh $(BUILD)

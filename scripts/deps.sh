@@ -20,6 +20,8 @@ PACKAGES=(
   libcmocka-dev clang libclang-rt-14-dev
   python3 python3-numpy
   curl ca-certificates
+  # three.js r111 for the web viewer, embedded into cagebindd at build time.
+  libjs-three
 )
 
 # The formatter's output changes between major versions, so its major
