@@ -93,7 +93,7 @@ static void format_names_map_both_ways(void **state)
     assert_int_equal(cb_format_from_name("model/stl"), CB_FMT_STL);
     assert_int_equal(cb_format_from_name("application/vnd.ms-pki.stl"), CB_FMT_STL);
     assert_int_equal(cb_format_from_name("model/x-ply; charset=binary"), CB_FMT_PLY);
-    assert_int_equal(cb_format_from_name("gltf"), CB_FMT_AUTO);
+    assert_int_equal(cb_format_from_name("fbx"), CB_FMT_AUTO);
     assert_int_equal(cb_format_from_name(NULL), CB_FMT_AUTO);
     assert_int_equal(cb_format_from_path("a/b/cage.OBJ"), CB_FMT_OBJ);
     assert_int_equal(cb_format_from_path("x.off"), CB_FMT_OFF);

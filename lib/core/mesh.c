@@ -133,6 +133,9 @@ cb_result cb_mesh_copy(cb_mesh *dst, const cb_mesh *src)
     if (dst->vert_props) dst->nvert_props = src->nvert_props;
     dst->face_props = props_copy(src->face_props, src->nface_props, nf, &fail);
     if (dst->face_props) dst->nface_props = src->nface_props;
+    dst->source = dup_array(src->source, src->source_size, 1, &fail);
+    if (dst->source) dst->source_size = src->source_size;
+    dst->gltf_mesh = src->gltf_mesh;
     if (fail) {
         cb_mesh_free(dst);
         return CB_ERR_NOMEM;
@@ -159,6 +162,7 @@ void cb_mesh_free(cb_mesh *m)
     names_free(&m->mtllibs);
     props_free(m->vert_props, m->nvert_props);
     props_free(m->face_props, m->nface_props);
+    free(m->source);
     memset(m, 0, sizeof *m);
 }
 

@@ -170,6 +170,15 @@ typedef struct cb_mesh {
     cb_mesh_prop *vert_props;
     size_t nface_props;
     cb_mesh_prop *face_props;
+
+    /* glTF: the file as read (source_size bytes) and the mesh whose first
+     * primitive was read (an index into its meshes). Written as glTF with
+     * CB_WRITE_FACES, the file comes back with the positions replaced and
+     * everything else passed through. NULL for other formats and with
+     * CB_READ_SKIP_ATTRIBUTES. */
+    void *source;
+    size_t source_size;
+    size_t gltf_mesh;
 } cb_mesh;
 
 /* Allocates verts and tris (uninitialised) for the given counts; the rest of
@@ -208,16 +217,20 @@ typedef enum cb_format {
     CB_FMT_OFF,
     CB_FMT_PLY,
     CB_FMT_STL,
+    CB_FMT_GLTF, /* glTF 2.0 JSON, buffers embedded as data: URIs */
+    CB_FMT_GLB,  /* glTF 2.0 binary container */
 } cb_format;
 
-/* "obj", "off", "ply", "stl"; NULL for AUTO/unknown. */
+/* "obj", "off", "ply", "stl", "gltf", "glb"; NULL for AUTO/unknown. */
 const char *cb_format_name(cb_format f);
-/* Parses "obj", "OFF", "model/obj", "application/ply", ... ; AUTO if unknown. */
+/* Parses "obj", "OFF", "model/obj", "application/ply", "model/gltf-binary",
+ * "model/gltf+json", ... ; AUTO if unknown. */
 cb_format cb_format_from_name(const char *name);
 /* From a path's extension (case-insensitive); AUTO if unknown. */
 cb_format cb_format_from_path(const char *path);
-/* Sniffs content: "ply\n", "OFF", binary STL size rule, "solid ... facet",
- * otherwise OBJ when it looks like text with v/f lines; AUTO if unknown. */
+/* Sniffs content: "glTF" (GLB), a JSON object with "asset" (glTF), "ply\n",
+ * "OFF", binary STL size rule, "solid ... facet", otherwise OBJ when it looks
+ * like text with v/f lines; AUTO if unknown. */
 cb_format cb_format_detect(const void *data, size_t size);
 
 /* cb_read_options.skip bits: what a reader need not keep. */
@@ -233,6 +246,7 @@ typedef struct cb_read_options {
     size_t max_faces;       /* default 100,000,000 (after triangulation) */
     size_t max_face_degree; /* corners of one polygon, default 65536 */
     unsigned skip;          /* CB_READ_SKIP_* bits; 0 keeps everything */
+    const char *gltf_mesh;  /* glTF: the mesh of this name; NULL: the first */
 } cb_read_options;
 
 /* Reads a mesh. fmt AUTO detects from content. name is used in messages.
@@ -243,8 +257,14 @@ cb_result cb_mesh_read_memory(const void *data, size_t size, cb_format fmt, cons
 cb_result cb_mesh_read_file(const char *path, cb_format fmt, const cb_read_options *opt,
                             cb_mesh *out, cb_error *err);
 
-/* Writers: OBJ, OFF (ascii), PLY (binary little endian). Vertex order kept.
- * Coordinates are written with round-trip precision (%.17g) in text formats. */
+/* Writers: OBJ, OFF (ascii), PLY (binary little endian), glTF and GLB.
+ * Vertex order kept. Coordinates are written with round-trip precision
+ * (%.17g) in text formats, as floats in glTF (its positions are float32).
+ * A mesh read from a glTF and written as glTF or GLB with CB_WRITE_FACES is
+ * its source file with the POSITION accessor's values and min / max
+ * replaced (with CB_WRITE_NORMALS also the NORMAL accessor's), every other
+ * byte of the buffers and of the JSON passed through; otherwise a new file
+ * holds the triangles (one mesh, float positions, u32 indices). */
 cb_result cb_mesh_write_file(const char *path, cb_format fmt, const cb_mesh *m, cb_error *err);
 /* Writes into a malloc'ed buffer (*data, *size); caller frees with free(). */
 cb_result cb_mesh_write_memory(cb_format fmt, const cb_mesh *m, void **data, size_t *size,

@@ -1,5 +1,6 @@
 /* Mesh input: format names and sniffing, the reader entry points. The
- * formats live in mesh_obj.c, mesh_off.c, mesh_ply.c and mesh_stl.c, the
+ * formats live in mesh_obj.c, mesh_off.c, mesh_ply.c, mesh_stl.c and
+ * mesh_gltf.c, the
  * tokenizer they share in mesh_text.c, the builder they feed in
  * mesh_build.c, writers in mesh_write.c. */
 #include "io/mesh_io_internal.h"
@@ -14,8 +15,8 @@
 /* Format names                                                              */
 
 static const char *const format_names[] = {
-    [CB_FMT_AUTO] = NULL, [CB_FMT_OBJ] = "obj", [CB_FMT_OFF] = "off",
-    [CB_FMT_PLY] = "ply", [CB_FMT_STL] = "stl",
+    [CB_FMT_AUTO] = NULL, [CB_FMT_OBJ] = "obj",   [CB_FMT_OFF] = "off", [CB_FMT_PLY] = "ply",
+    [CB_FMT_STL] = "stl", [CB_FMT_GLTF] = "gltf", [CB_FMT_GLB] = "glb",
 };
 
 const char *cb_format_name(cb_format f)
@@ -44,6 +45,8 @@ cb_format cb_format_from_name(const char *name)
     if (cbio_token_is_nocase(s, s + n, "sla") || cbio_token_is_nocase(s, s + n, "stl-binary") ||
         cbio_token_is_nocase(s, s + n, "stl-ascii"))
         return CB_FMT_STL;
+    if (cbio_token_is_nocase(s, s + n, "gltf-binary")) return CB_FMT_GLB;
+    if (cbio_token_is_nocase(s, s + n, "gltf+json")) return CB_FMT_GLTF;
     if (cbio_token_is_nocase(s, s + n, "wavefront-obj") ||
         cbio_token_is_nocase(s, s + n, "tgif"))
         return CB_FMT_OBJ;
@@ -75,6 +78,13 @@ cb_format cb_format_detect(const void *data, size_t size)
 {
     if (!data || !size) return CB_FMT_AUTO;
     const char *s = data, *end = s + size;
+    if (size >= 4 && memcmp(s, "glTF", 4) == 0) return CB_FMT_GLB;
+    /* glTF JSON: an object with an "asset" member near the start. */
+    size_t lead = 0;
+    while (lead < size && isspace((unsigned char)s[lead])) lead++;
+    if (lead < size && s[lead] == '{' &&
+        find_bytes(s + lead, size - lead < 65536 ? size - lead : 65536, "\"asset\""))
+        return CB_FMT_GLTF;
     if (size >= 3 && (unsigned char)s[0] == 0xEF && (unsigned char)s[1] == 0xBB &&
         (unsigned char)s[2] == 0xBF)
         s += 3;
@@ -131,6 +141,7 @@ cb_result cb_mesh_read_memory(const void *data, size_t size, cb_format fmt, cons
 {
     cb_result r;
     cbio_builder b;
+    size_t mesh_index = 0;
     memset(out, 0, sizeof *out);
     if (!name) name = "";
     cbio_init(&b, name, opt, err);
@@ -145,16 +156,35 @@ cb_result cb_mesh_read_memory(const void *data, size_t size, cb_format fmt, cons
     case CB_FMT_OFF: r = cbio_read_off(data, size, &b); break;
     case CB_FMT_PLY: r = cbio_read_ply(data, size, &b); break;
     case CB_FMT_STL: r = cbio_read_stl(data, size, &b); break;
+    case CB_FMT_GLTF:
+    case CB_FMT_GLB:
+        r = cbio_read_gltf(data, size, fmt == CB_FMT_GLB, opt ? opt->gltf_mesh : NULL, &b,
+                           &mesh_index);
+        break;
     case CB_FMT_AUTO:
         r = cbio_fail(&b, CB_ERR_FORMAT, 0, -1,
                       "cannot tell the mesh format from the content "
-                      "(expected OBJ, OFF, PLY or STL)");
+                      "(expected OBJ, OFF, PLY, STL, glTF or GLB)");
         break;
     default:
         r = cbio_fail(&b, CB_ERR_INVALID, 0, -1, "unknown format code %d", (int)fmt);
         break;
     }
     if (r == CB_OK) r = cbio_finish(&b, out);
+    /* A glTF is written back from its own bytes: everything but the
+     * positions passes through. */
+    if (r == CB_OK && (fmt == CB_FMT_GLTF || fmt == CB_FMT_GLB) &&
+        !(opt && (opt->skip & CB_READ_SKIP_ATTRIBUTES))) {
+        out->source = malloc(size ? size : 1);
+        if (!out->source) {
+            cb_mesh_free(out);
+            r = cbio_fail(&b, CB_ERR_NOMEM, 0, -1, "out of memory keeping the glTF");
+            goto cleanup;
+        }
+        memcpy(out->source, data, size);
+        out->source_size = size;
+        out->gltf_mesh = mesh_index;
+    }
 cleanup:
     cbio_release(&b);
     return r;

@@ -156,5 +156,13 @@ cb_result cbio_read_obj(const char *data, size_t size, cbio_builder *b);
 cb_result cbio_read_off(const char *data, size_t size, cbio_builder *b);
 cb_result cbio_read_ply(const char *data, size_t size, cbio_builder *b);
 cb_result cbio_read_stl(const char *data, size_t size, cbio_builder *b);
+/* glTF (glb: the data must be a GLB container): the first primitive of the
+ * mesh named mesh_name (NULL: of the first mesh), whose index goes to
+ * *mesh_index. */
+cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mesh_name,
+                         cbio_builder *b, size_t *mesh_index);
+/* fmt CB_FMT_GLTF or CB_FMT_GLB; m already checked. */
+cb_result cbio_write_gltf(cb_format fmt, const cb_mesh *m, unsigned flags, void **data,
+                          size_t *size, cb_error *err);
 
 #endif

@@ -392,6 +392,8 @@ cb_result cb_mesh_write_memory_opt(cb_format fmt, const cb_mesh *m, const cb_wri
     *size = 0;
     cb_result r = check_mesh(m, err);
     if (r) return r;
+    if (fmt == CB_FMT_GLTF || fmt == CB_FMT_GLB)
+        return cbio_write_gltf(fmt, m, opt ? opt->flags : 0, data, size, err);
     if (opt && (opt->flags & CB_WRITE_NORMALS)) {
         cb_mesh copy;
         if (cb_mesh_copy(&copy, m) != CB_OK)
@@ -487,7 +489,9 @@ cb_result cb_mesh_write_file_opt(const char *path, cb_format fmt, const cb_mesh 
     if (fmt == CB_FMT_AUTO) fmt = cb_format_from_path(path);
     if (fmt == CB_FMT_AUTO)
         return cbi_fail(err, CB_ERR_FORMAT, path, 0, -1,
-                        "cannot tell the format from the extension (use .obj, .off or .ply)");
+                        "cannot tell the format from the extension (use .obj, .off, .ply, "
+                        ".gltf or "
+                        ".glb)");
     void *data = NULL;
     size_t size = 0;
     cb_result r = cb_mesh_write_memory_opt(fmt, m, opt, &data, &size, err);

@@ -516,6 +516,66 @@ void fx_put_text(fx_bytes *b, const char *s)
     b->n += n;
 }
 
+void fx_gltf(const char *json, const void *bin, size_t binlen, int glb, fx_bytes *out)
+{
+    static const char b64[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+"
+                              "/";
+    memset(out, 0, sizeof *out);
+    if (glb) {
+        size_t jl = strlen(json), jp = (jl + 3) & ~(size_t)3, bp = (binlen + 3) & ~(size_t)3;
+        uint32_t total = (uint32_t)(12 + 8 + jp + (binlen ? 8 + bp : 0)), v = 2;
+        uint32_t jlen = (uint32_t)jp, jtype = 0x4E4F534Au, blen = (uint32_t)bp,
+                 btype = 0x004E4942u;
+        fx_put_text(out, "glTF");
+        fx_put(out, &v, 4);
+        fx_put(out, &total, 4);
+        fx_put(out, &jlen, 4);
+        fx_put(out, &jtype, 4);
+        fx_put_text(out, json);
+        for (size_t i = jl; i < jp; i++) fx_put_text(out, " ");
+        if (!binlen) return;
+        fx_put(out, &blen, 4);
+        fx_put(out, &btype, 4);
+        for (size_t i = 0; i < bp; i++) {
+            unsigned char c = i < binlen ? ((const unsigned char *)bin)[i] : 0;
+            fx_put(out, &c, 1);
+        }
+        return;
+    }
+    char enc[4096];
+    size_t o = 0;
+    const unsigned char *p = bin;
+    for (size_t i = 0; i < binlen; i += 3) {
+        uint32_t v = (uint32_t)p[i] << 16 | (i + 1 < binlen ? (uint32_t)p[i + 1] << 8 : 0) |
+                     (i + 2 < binlen ? p[i + 2] : 0);
+        if (o + 5 > sizeof enc) abort();
+        enc[o++] = b64[v >> 18 & 63];
+        enc[o++] = b64[v >> 12 & 63];
+        enc[o++] = i + 1 < binlen ? b64[v >> 6 & 63] : '=';
+        enc[o++] = i + 2 < binlen ? b64[v & 63] : '=';
+    }
+    enc[o] = 0;
+    for (const char *s = json; *s;) {
+        if (strncmp(s, "@BIN@", 5) == 0) {
+            fx_put_text(out, enc);
+            s += 5;
+        } else {
+            fx_put(out, s++, 1);
+        }
+    }
+}
+
+void fx_gltf_tetra_bin(fx_bytes *bin)
+{
+    static const float v[] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+    static const float n[] = {-0.57735f, -0.57735f, -0.57735f, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+    static const uint16_t t[] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3};
+    memset(bin, 0, sizeof *bin);
+    for (size_t i = 0; i < 12; i++) fx_put(bin, &v[i], 4);
+    for (size_t i = 0; i < 12; i++) fx_put(bin, &n[i], 4);
+    for (size_t i = 0; i < 12; i++) fx_put(bin, &t[i], 2);
+}
+
 /* Points inside, outside and near the surface of cage: n_box uniform in the
  * cage's box grown by pad (a fraction of its size; negative shrinks), then n_surf on random
  * triangles at offsets of 0, +-1e-9, +-1e-6, +-1e-4 and +-1e-2 of the diagonal along the

@@ -86,4 +86,25 @@ typedef struct fx_bytes {
 void fx_put(fx_bytes *b, const void *v, size_t sz);
 void fx_put_text(fx_bytes *b, const char *s);
 
+/* A glTF file of JSON text json and binary buffer bin: for glb a GLB with a
+ * BIN chunk (when binlen), else the JSON with every "@BIN@" replaced by
+ * the buffer's base64 (for a data: URI). */
+void fx_gltf(const char *json, const void *bin, size_t binlen, int glb, fx_bytes *out);
+/* fx_tetra's vertices as a glTF primitive: FX_GLTF_TETRA_JSON describes
+ * fx_gltf_tetra_bin's buffer (positions, normals, u16 indices: 120 bytes). */
+#define FX_GLTF_TETRA_JSON                                                                   \
+    "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,\"scenes\":[{\"nodes\":[0]}],"             \
+    "\"nodes\":[{\"mesh\":0,\"translation\":[5,0,0]}],"                                      \
+    "\"meshes\":[{\"name\":\"Tet\",\"primitives\":[{\"attributes\":{\"POSITION\":0,"         \
+    "\"NORMAL\":1},\"indices\":2,\"mode\":4}]}],"                                            \
+    "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":4,\"type\":\"VEC3\"," \
+    "\"min\":[0,0,0],\"max\":[1,1,1]},{\"bufferView\":1,\"componentType\":5126,\"count\":4," \
+    "\"type\":\"VEC3\"},{\"bufferView\":2,\"componentType\":5123,\"count\":12,"              \
+    "\"type\":\"SCALAR\"}],"                                                                 \
+    "\"bufferViews\":[{\"buffer\":0,\"byteLength\":48,\"target\":34962},"                    \
+    "{\"buffer\":0,\"byteOffset\":48,\"byteLength\":48,\"target\":34962},"                   \
+    "{\"buffer\":0,\"byteOffset\":96,\"byteLength\":24,\"target\":34963}],"                  \
+    "\"buffers\":[{\"byteLength\":120}]}"
+void fx_gltf_tetra_bin(fx_bytes *bin);
+
 #endif
