@@ -321,6 +321,12 @@ static void bad_files_are_refused_with_the_place_and_the_reason(void **state)
                  CB_ERR_FORMAT, "meshes: the file has no mesh");
     expect_error(edit(J, "\"NORMAL\":1", "\"NORMAL\":2"), 1, CB_ERR_FORMAT,
                  "accessors[2] (NORMAL): normals must be float VEC3 with one per position (4)");
+    /* Writing the positions must not change the normals or the indices. */
+    expect_error(edit(J, "\"NORMAL\":1", "\"NORMAL\":0"), 1, CB_ERR_FORMAT,
+                 "accessors[0] (NORMAL) shares bytes with accessors[0] (POSITION)");
+    expect_error(edit(J, "{\"bufferView\":2,", "{\"bufferView\":0,\"byteOffset\":24,"), 1,
+                 CB_ERR_FORMAT,
+                 "accessors[2] (indices) shares bytes with accessors[0] (POSITION)");
     /* .gltf: a JSON syntax error names its line; bad base64. */
     fx_bytes bin, f;
     fx_gltf("{\"asset\":{\"version\":\"2.0\"},\n\"meshes\":[,]}", NULL, 0, 0, &f);

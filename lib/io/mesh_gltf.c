@@ -474,6 +474,24 @@ static cb_result gl_accessor(gl_doc *d, long long ai, const char *from, size_t m
     return CB_OK;
 }
 
+/* Whether two accessors' elements share a byte (writing one would change
+ * the other). */
+static int acc_overlap(const gl_acc *a, const gl_acc *b)
+{
+    if (!a->p || !b->p || a->buffer != b->buffer) return 0;
+    if (a->p > b->p) {
+        const gl_acc *t = a;
+        a = b;
+        b = t;
+    }
+    size_t ea = a->ncomp * a->csize, eb = b->ncomp * b->csize;
+    size_t a1 = (a->count - 1) * a->stride + ea, gap = (size_t)(b->p - a->p);
+    if (gap >= a1) return 0;
+    if (a->stride != b->stride) return 1;
+    size_t d = gap % a->stride;
+    return d < ea || d + eb > a->stride;
+}
+
 /* The primitive read: meshes[mi].primitives[0], mi the mesh named mesh_name
  * or else index. */
 static cb_result gl_primitive(gl_doc *d, const char *mesh_name, size_t index, size_t *mi,
@@ -564,8 +582,10 @@ static cb_result gl_positions(gl_doc *d, json_t *prim, const char *path, size_t 
 }
 
 /* NORMAL of the primitive, when it has one (a->p NULL otherwise). */
-static cb_result gl_normals(gl_doc *d, json_t *prim, const char *path, size_t nv, gl_acc *a)
+static cb_result gl_normals(gl_doc *d, json_t *prim, const char *path, const gl_acc *pa,
+                            gl_acc *a)
 {
+    size_t nv = pa->count;
     long long ai;
     memset(a, 0, sizeof *a);
     cb_result r = gl_attribute(d, prim, path, "NORMAL", 0, &ai);
@@ -576,6 +596,10 @@ static cb_result gl_normals(gl_doc *d, json_t *prim, const char *path, size_t nv
                      "accessors[%zu] (NORMAL): normals must be float VEC3 with one per "
                      "position (%zu)",
                      a->index, nv);
+    if (acc_overlap(a, pa))
+        return gfail(d, CB_ERR_FORMAT, 0, -1,
+                     "accessors[%zu] (NORMAL) shares bytes with accessors[%zu] (POSITION)",
+                     a->index, pa->index);
     return CB_OK;
 }
 
@@ -590,7 +614,7 @@ cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mes
     if (!r) r = gl_primitive(&d, mesh_name, 0, mesh_index, &prim, path, sizeof path);
     if (!r) r = gl_positions(&d, prim, path, b->max_v, &pa);
     if (r) goto done;
-    if (!(b->skip & CB_READ_SKIP_ATTRIBUTES) && (r = gl_normals(&d, prim, path, pa.count, &na)))
+    if (!(b->skip & CB_READ_SKIP_ATTRIBUTES) && (r = gl_normals(&d, prim, path, &pa, &na)))
         goto done;
     size_t nidx = pa.count;
     int indexed = json_object_get(prim, "indices") != NULL;
@@ -609,6 +633,12 @@ cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mes
             goto done;
         }
         nidx = ia.count;
+        if (acc_overlap(&ia, &pa)) {
+            r = gfail(&d, CB_ERR_FORMAT, 0, -1,
+                      "accessors[%zu] (indices) shares bytes with accessors[%zu] (POSITION)",
+                      ia.index, pa.index);
+            goto done;
+        }
     }
     if (nidx % 3) {
         r = gfail(&d, CB_ERR_PARSE, 0, -1, "%s: %zu %s do not make whole triangles", path, nidx,
@@ -1052,8 +1082,7 @@ static cb_result write_patched(cb_format fmt, const cb_mesh *m, unsigned flags, 
         goto done;
     }
     memset(&na, 0, sizeof na);
-    if ((flags & CB_WRITE_NORMALS) && (r = gl_normals(&d, prim, path, pa.count, &na)))
-        goto done;
+    if ((flags & CB_WRITE_NORMALS) && (r = gl_normals(&d, prim, path, &pa, &na))) goto done;
     float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (size_t i = 0; i < m->nverts; i++)
         for (int k = 0; k < 3; k++) {
