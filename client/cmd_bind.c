@@ -121,12 +121,13 @@ void cmd_bind_usage(FILE *f)
 {
     fputs("  bind MESH CAGE [--method METHOD] [-o WEIGHTS.npy] [--dtype f32|f64]\n"
           "       [--engine cpu|opencl] [--precision fp32|fp64] [--device SEL] [--json]\n"
-          "       [-q|--quiet] [METHOD PARAMETERS]\n"
+          "       [-q|--quiet] [--gltf-mesh NAME] [METHOD PARAMETERS]\n"
           "      compute weights of every model vertex; writes WEIGHTS.npy and a\n"
           "      WEIGHTS.json sidecar (method, parameters, hashes, cage, quality report);\n"
           "      with --sparse THRESHOLD -o WEIGHTS.npz, a SciPy CSR .npz and its sidecar\n"
           "      WEIGHTS.npz.json. The quality report is measured on the values written.\n"
-          "      --quiet prints nothing on success; --json prints the report as JSON\n"
+          "      --quiet prints nothing on success; --json prints the report as JSON;\n"
+          "      --gltf-mesh binds the glTF mesh of that name (default: the first)\n"
           "      methods and their parameters (default method mvc):\n",
           f);
     for (size_t m = 0; m < cb_method_count(); m++) {
@@ -250,13 +251,15 @@ int cmd_bind(int argc, char **argv)
 {
     const char *method_s = "mvc", *out = NULL, *dtype_s = "f32";
     const char *engine_s = NULL, *prec_s = NULL, *device = NULL;
+    const char *gltf_mesh = NULL;
     int json = 0, quiet = 0;
     cli_method_flags mf;
     cli_method_flags_init(&mf);
-    cli_opt opts[NCOMMON + CLI_MAX_FLAGS + 1] = {
+    cli_opt opts[NCOMMON + CLI_MAX_FLAGS + 2] = {
         COMMON_OPTS(method_s, out, dtype_s, engine_s, prec_s, device, json, quiet),
     };
     cli_method_flags_opts(&mf, opts + NCOMMON);
+    opts[NCOMMON + mf.n] = (cli_opt){"--gltf-mesh", NULL, 1, &gltf_mesh, NULL};
     cli_args a;
     int rc = cli_parse(argc, argv, opts, &a);
     if (rc) return rc;
@@ -292,7 +295,9 @@ int cmd_bind(int argc, char **argv)
     cb_quality q = {0};
     char *params = NULL, *report = NULL;
     char mesh_hash[72], cage_hash[72], side[4096];
-    cb_result r = cb_mesh_read_file(a.pos[0], CB_FMT_AUTO, cli_read_model(), &mesh, &err);
+    cb_read_options mro = *cli_read_model();
+    mro.gltf_mesh = gltf_mesh;
+    cb_result r = cb_mesh_read_file(a.pos[0], CB_FMT_AUTO, &mro, &mesh, &err);
     if (!r) r = cb_mesh_read_file(a.pos[1], CB_FMT_AUTO, cli_read_cage(), &cage, &err);
     if (!r) r = cb_sha256_file(a.pos[0], mesh_hash, &err);
     if (!r) r = cb_sha256_file(a.pos[1], cage_hash, &err);

@@ -16,12 +16,14 @@ static int has_ext(const char *path, const char *ext)
 int cmd_deform(int argc, char **argv)
 {
     const char *out = NULL, *engine_s = NULL, *prec_s = NULL, *device = NULL, *side_s = NULL;
+    const char *gltf_mesh = NULL;
     int displacement = 0, quiet = 0, drop_normals = 0;
     cli_opt opts[] = {
         {"--output", "-o", 1, &out, NULL},
         {"--displacement", NULL, 0, NULL, &displacement},
         {"--drop-normals", NULL, 0, NULL, &drop_normals},
         {"--sidecar", NULL, 1, &side_s, NULL},
+        {"--gltf-mesh", NULL, 1, &gltf_mesh, NULL},
         {"--engine", NULL, 1, &engine_s, NULL},
         {"--precision", NULL, 1, &prec_s, NULL},
         {"--device", NULL, 1, &device, NULL},
@@ -32,11 +34,16 @@ int cmd_deform(int argc, char **argv)
     int rc = cli_parse(argc, argv, opts, &a);
     if (rc) return rc;
     if (a.npos != 3) return cli_usage_error("deform needs MESH WEIGHTS DEFORMED_CAGE");
-    if (!out) return cli_usage_error("deform needs -o OUT.{obj,off,ply,npy}");
+    if (!out) return cli_usage_error("deform needs -o OUT.{obj,off,ply,gltf,glb,npy}");
     int out_npy = has_ext(out, ".npy");
     cb_format out_fmt = cb_format_from_path(out);
     if (!out_npy && (out_fmt == CB_FMT_AUTO || out_fmt == CB_FMT_STL))
-        return cli_usage_error("cannot write '%s': use .obj, .off, .ply or .npy", out);
+        return cli_usage_error("cannot write '%s': use .obj, .off, .ply, .gltf, .glb or .npy",
+                               out);
+    int out_gltf = out_fmt == CB_FMT_GLTF || out_fmt == CB_FMT_GLB;
+    if (out_gltf && drop_normals)
+        return cli_usage_error("--drop-normals: a glTF output keeps its NORMAL attribute, "
+                               "recomputed for the new positions");
     cli_engine eng;
     rc = cli_engine_open(&eng, engine_s, prec_s, device);
     if (rc) return rc;
@@ -56,8 +63,10 @@ int cmd_deform(int argc, char **argv)
     cb_method method;
 
     /* A mesh output keeps the input's faces and attributes: read them all. */
-    cb_result r = cb_mesh_read_file(mesh_path, CB_FMT_AUTO, out_npy ? cli_read_model() : NULL,
-                                    &mesh, &err);
+    cb_read_options mro = {0};
+    if (out_npy) mro = *cli_read_model();
+    mro.gltf_mesh = gltf_mesh;
+    cb_result r = cb_mesh_read_file(mesh_path, CB_FMT_AUTO, &mro, &mesh, &err);
     if (r) goto fail;
     if (side_s)
         snprintf(side, sizeof side, "%s", side_s);
@@ -186,7 +195,8 @@ int cmd_deform(int argc, char **argv)
             cb_mesh_drop_normals(&mesh);
         else
             r = cb_mesh_recompute_normals(&mesh, &err); /* in place: no copy */
-        cb_write_options wo = {CB_WRITE_FACES};
+        /* A glTF's NORMAL is recomputed by the writer, in the file's buffer. */
+        cb_write_options wo = {CB_WRITE_FACES | (out_gltf ? CB_WRITE_NORMALS : 0u)};
         if (!r) r = cb_mesh_write_file_opt(out, out_fmt, &mesh, &wo, &err);
     }
     if (r) goto fail;

@@ -2,7 +2,7 @@
  *
  *   cagebind check CAGE [--mesh MESH] [--json]
  *   cagebind bind MESH CAGE [--method METHOD] [-o W.npy] [--dtype f32|f64] ...
- *   cagebind deform MESH WEIGHTS DEFORMED_CAGE -o OUT.{obj,off,ply,npy}
+ *   cagebind deform MESH WEIGHTS DEFORMED_CAGE -o OUT.{obj,off,ply,gltf,glb,npy}
  *   cagebind measure A B [--json]
  *
  * Exit status: 0 success, 2 bad input or usage, 1 internal failure. */
@@ -30,15 +30,18 @@ static const cli_command commands[] = {
      NULL, 0},
     {"bind", NULL, cmd_bind_usage, 0},
     {"deform",
-     "  deform MESH WEIGHTS DEFORMED_CAGE -o OUT.{obj,off,ply,npy} [--displacement]\n"
-     "       [--sidecar W.json] [--drop-normals] [--engine cpu|opencl]\n"
-     "       [--precision fp32|fp64] [--device SEL] [-q|--quiet]\n"
+     "  deform MESH WEIGHTS DEFORMED_CAGE -o OUT.{obj,off,ply,gltf,glb,npy}\n"
+     "       [--displacement] [--sidecar W.json] [--drop-normals] [--gltf-mesh NAME]\n"
+     "       [--engine cpu|opencl] [--precision fp32|fp64] [--device SEL] [-q|--quiet]\n"
      "      apply a deformed cage (a mesh file with the cage's vertex count, or a\n"
      "      .npy of shape (C,3) or (F,C,3)) to the bound mesh; WEIGHTS is a .npy\n"
      "      or a --sparse .npz, described by its sidecar (W.json next to W.npy,\n"
      "      W.npz.json next to W.npz, or --sidecar); the output keeps MESH's faces,\n"
      "      texture coordinates, groups, materials and PLY properties; its normals\n"
-     "      are recomputed for the deformed positions (--drop-normals: none)\n"
+     "      are recomputed for the deformed positions (--drop-normals: none); a\n"
+     "      glTF MESH written as .gltf / .glb is its own file with the positions,\n"
+     "      their min / max and the NORMAL attribute replaced; --gltf-mesh picks\n"
+     "      the glTF mesh of that name, as bind did\n"
      "  deform --binding ID DEFORMED_CAGE -o OUT   (with --server)\n"
      "      the same with a binding stored on the server\n",
      NULL, 0},
@@ -68,7 +71,9 @@ static const char usage_tail[] =
     "\n"
     "remote mode: --server URL, or the environment variable CAGEBIND_SERVER=URL,\n"
     "runs bind, deform, check, devices, jobs and cancel on a cagebindd server.\n"
-    "formats: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary) in; OBJ, OFF, PLY out;\n"
+    "formats: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), glTF 2.0 (.glb, or\n"
+    ".gltf with embedded buffers) in; OBJ, OFF, PLY, glTF out (a glTF mesh comes\n"
+    "back as its file with only the positions and normals changed);\n"
     "weights are NumPy .npy (float32 or float64, shape (points, columns)), or with\n"
     "--sparse a SciPy CSR .npz; either has a JSON sidecar.\n"
     "exit status: 0 success, 2 bad input or usage, 1 internal failure.\n";

@@ -157,6 +157,8 @@ static const char *content_type_for(const char *path)
     case CB_FMT_OFF: return "model/off";
     case CB_FMT_PLY: return "model/ply";
     case CB_FMT_STL: return "model/stl";
+    case CB_FMT_GLTF: return "model/gltf+json";
+    case CB_FMT_GLB: return "model/gltf-binary";
     default: return "application/octet-stream";
     }
 }

@@ -66,6 +66,8 @@ static const char *format_ctype(cb_format f)
     case CB_FMT_OFF: return "model/x-off";
     case CB_FMT_PLY: return "application/ply";
     case CB_FMT_STL: return "model/stl";
+    case CB_FMT_GLTF: return "model/gltf+json";
+    case CB_FMT_GLB: return "model/gltf-binary";
     default: return "application/octet-stream";
     }
 }
@@ -80,7 +82,7 @@ static int declared_format(cbd_request *rq, cbd_reply *rp, cb_format *fmt)
         *fmt = cb_format_from_name(q);
         if (*fmt == CB_FMT_AUTO) {
             cbd_reply_problem(rp, rq, 422, "unknown-format",
-                              "format=%s is not one of obj, off, ply, stl", q);
+                              "format=%s is not one of obj, off, ply, stl, gltf, glb", q);
             return -1;
         }
         return 0;
@@ -242,7 +244,8 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
     if (declared_format(rq, rp, &fmt)) return;
     if (rq->body_size == 0) {
         cbd_reply_problem(rp, rq, 400, "empty-body",
-                          "the request body is empty: send the %s file (OBJ, OFF, PLY or STL) "
+                          "the request body is empty: send the %s file (OBJ, OFF, PLY, STL, "
+                          "glTF or GLB) "
                           "as the body",
                           kind);
         return;
@@ -263,7 +266,8 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
         cbd_reply_problem(rp, rq, 415, "unsupported-format",
                           "cannot tell the format of the body (%zu bytes): send Content-Type "
                           "model/obj, "
-                          "model/x-off, application/ply or model/stl, or ?format=",
+                          "model/x-off, application/ply, model/stl, model/gltf-binary or "
+                          "model/gltf+json, or ?format=",
                           size);
         goto cleanup;
     }
@@ -1661,7 +1665,7 @@ static int read_deformed_cages(cbd_request *rq, cbd_reply *rp, const void *data,
     if (fmt == CB_FMT_AUTO) {
         cbd_reply_problem(rp, rq, 415, "unsupported-format",
                           "the body is neither a .npy nor "
-                          "a mesh in OBJ, OFF, PLY or STL");
+                          "a mesh in OBJ, OFF, PLY, STL, glTF or GLB");
         return -1;
     }
     cb_mesh defm;
@@ -1704,14 +1708,17 @@ static int deform_output_format(cbd_request *rq, cbd_reply *rp, cbd_store *store
         *out_npy = strcmp(fq, "npy") == 0;
         if (!*out_npy) {
             *ofmt = cb_format_from_name(fq);
-            if (*ofmt != CB_FMT_OBJ && *ofmt != CB_FMT_OFF && *ofmt != CB_FMT_PLY) {
+            if (*ofmt != CB_FMT_OBJ && *ofmt != CB_FMT_OFF && *ofmt != CB_FMT_PLY &&
+                *ofmt != CB_FMT_GLTF && *ofmt != CB_FMT_GLB) {
                 cbd_reply_problem(rp, rq, 400, "bad-parameter",
-                                  "format=%s: expected obj, off, ply or npy", fq);
+                                  "format=%s: expected obj, off, ply, gltf, glb or npy", fq);
                 return -1;
             }
         }
     }
-    if (!*out_npy && *ofmt != CB_FMT_OFF && *ofmt != CB_FMT_PLY) *ofmt = CB_FMT_OBJ;
+    if (!*out_npy && *ofmt != CB_FMT_OFF && *ofmt != CB_FMT_PLY && *ofmt != CB_FMT_GLTF &&
+        *ofmt != CB_FMT_GLB)
+        *ofmt = CB_FMT_OBJ;
     if (!*out_npy && in->nframes > 1) {
         cbd_reply_problem(rp, rq, 422, "frames-need-npy",
                           "%zu frames need format=npy; mesh formats "
@@ -1776,8 +1783,10 @@ static void deform_reply(cbd_request *rq, cbd_reply *rp, cbd_engine *eng,
                        hlen + count * (dt == CB_DTYPE_F32 ? 4 : 8));
     } else {
         /* The uploaded mesh with the deformed positions: its faces as
-         * uploaded and their attributes; only the positions change. */
+         * uploaded and their attributes; only the positions change (and a
+         * glTF's NORMAL, recomputed in its buffer). */
         cb_write_options wo = {CB_WRITE_FACES};
+        if (ofmt == CB_FMT_GLTF || ofmt == CB_FMT_GLB) wo.flags |= CB_WRITE_NORMALS;
         outm = *mesh;
         outm.verts = out;
         if (cb_mesh_write_memory_opt(ofmt, &outm, &wo, &obuf, &olen, &err) != CB_OK) {
