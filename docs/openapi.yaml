@@ -124,14 +124,18 @@ paths:
   /v1/meshes:
     post:
       operationId: createMesh
-      summary: Upload a model mesh (OBJ, OFF, PLY, STL).
+      summary: Upload a model mesh (OBJ, OFF, PLY, STL, glTF 2.0).
       description: |
         The body is the file. Its format comes from ?format=, else from the
-        Content-Type (model/obj, model/x-off, application/ply, model/stl;
-        the x-/vnd. variants such as application/x-ply, model/x-stl or
-        application/vnd.ms-pki.stl too), else, for application/octet-stream
-        or any other type, it is sniffed from the bytes; a body no reader
-        recognises is 415. Bytes that do not parse in the format are 422
+        Content-Type (model/obj, model/x-off, application/ply, model/stl,
+        model/gltf-binary, model/gltf+json; the x-/vnd. variants such as
+        application/x-ply, model/x-stl or application/vnd.ms-pki.stl too),
+        else, for application/octet-stream or any other type, it is sniffed
+        from the bytes (a GLB by its "glTF" magic, a .gltf as a JSON object
+        with "asset"); a body no reader recognises is 415. A glTF is a .glb
+        or a .gltf whose buffers are base64 data: URIs (an external file is
+        422); the first primitive of its first mesh is read, in the mesh's
+        local space (node transforms are not applied), mode TRIANGLES only. Bytes that do not parse in the format are 422
         mesh-parse, a mesh without a triangle 422 mesh-empty. The same
         bytes again answer 200 with the same id. A body sent with
         Content-Encoding: zstd or gzip is decoded first, the decoded size
@@ -175,7 +179,8 @@ paths:
       description: |
         download=1 answers the file as uploaded, under the Content-Type it
         was uploaded with when that names its format, else the format's
-        own type (model/obj, model/x-off, application/ply, model/stl).
+        own type (model/obj, model/x-off, application/ply, model/stl,
+        model/gltf-binary, model/gltf+json).
       parameters:
         - {$ref: "#/components/parameters/download"}
       responses:
@@ -486,10 +491,15 @@ paths:
       operationId: deformBinding
       summary: Deform the bound mesh with deformed cages (synchronous).
       description: |
-        The body is a deformed cage (OBJ/OFF/PLY/STL with the cage's vertex
-        count; only positions are used) or a .npy of shape (C, 3) or (F, C, 3).
-        The answer is the deformed mesh in ?format=obj|off|ply (default: the
-        mesh's upload format, OBJ for STL), or with format=npy (the default
+        The body is a deformed cage (OBJ/OFF/PLY/STL/glTF with the cage's
+        vertex count; only positions are used) or a .npy of shape (C, 3) or
+        (F, C, 3). The answer is the deformed mesh in
+        ?format=obj|off|ply|gltf|glb (default: the mesh's upload format, OBJ
+        for STL). A glTF mesh answered as glTF is the uploaded file with the
+        POSITION accessor's values (as floats) and its min / max replaced and
+        the NORMAL attribute recomputed, every other byte passed through
+        (.gltf and .glb convert into each other); another mesh as glTF is a
+        new file of its triangles. With format=npy (the default
         for .npy input) a .npy of shape (N, 3) or (F, N, 3) following the
         input, dtype=f32|f64 (default f64). Several frames need format=npy
         (422). N x F above --max-deform (default 20,000,000) is 413. A body
@@ -504,7 +514,7 @@ paths:
         with Content-Encoding: zstd or gzip is decoded first (the decoded
         size counting against --max-body); any other encoding is 415.
       parameters:
-        - {name: format, in: query, schema: {type: string, enum: [obj, "off", ply, npy]}}
+        - {name: format, in: query, schema: {type: string, enum: [obj, "off", ply, gltf, glb, npy]}}
         - {$ref: "#/components/parameters/dtype"}
         - {name: mesh, in: query, description: the uploaded mesh whose faces and attributes the answer keeps, schema: {$ref: "#/components/schemas/ContentId"}}
       requestBody:
@@ -515,6 +525,8 @@ paths:
           model/x-off: {schema: {type: string, format: binary, minLength: 1}}
           application/ply: {schema: {type: string, format: binary, minLength: 1}}
           model/stl: {schema: {type: string, format: binary, minLength: 1}}
+          model/gltf-binary: {schema: {type: string, format: binary, minLength: 1}}
+          model/gltf+json: {schema: {type: string, format: binary, minLength: 1}}
           application/octet-stream: {schema: {type: string, format: binary, minLength: 1}}
       responses:
         "200":
@@ -526,6 +538,8 @@ paths:
             model/obj: {schema: {type: string}}
             model/x-off: {schema: {type: string}}
             application/ply: {schema: {type: string, format: binary}}
+            model/gltf-binary: {schema: {type: string, format: binary}}
+            model/gltf+json: {schema: {type: string}}
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "413": {$ref: "#/components/responses/Problem"}
@@ -614,7 +628,7 @@ components:
       name: format
       in: query
       description: the upload's format; wins over Content-Type and sniffing (another name is 422 unknown-format)
-      schema: {type: string, enum: [obj, "off", ply, stl]}
+      schema: {type: string, enum: [obj, "off", ply, stl, gltf, glb]}
     download:
       name: download
       in: query
@@ -647,6 +661,8 @@ components:
         model/x-off: {schema: {$ref: "#/components/schemas/MeshBytes"}}
         application/ply: {schema: {$ref: "#/components/schemas/MeshBytes"}}
         model/stl: {schema: {$ref: "#/components/schemas/MeshBytes"}}
+        model/gltf-binary: {schema: {$ref: "#/components/schemas/MeshBytes"}}
+        model/gltf+json: {schema: {$ref: "#/components/schemas/MeshBytes"}}
         application/octet-stream: {schema: {$ref: "#/components/schemas/MeshBytes"}}
   responses:
     Problem:
@@ -687,6 +703,8 @@ components:
         model/x-off: {schema: {type: string}}
         application/ply: {schema: {type: string, format: binary}}
         model/stl: {schema: {type: string, format: binary}}
+        model/gltf-binary: {schema: {type: string, format: binary}}
+        model/gltf+json: {schema: {type: string}}
   schemas:
     ContentId:
       type: string
