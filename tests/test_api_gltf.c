@@ -91,9 +91,9 @@ static void a_glb_model_deforms_into_a_glb_with_positions_w_times_the_cage(void 
     assert_string_equal(ct, "model/gltf-binary");
     cb_mesh out;
     cb_error err;
-    assert_int_equal(cb_mesh_read_memory(r.body, r.len, CB_FMT_AUTO, "deformed.glb", NULL, &out,
-                                         &err),
-                     CB_OK);
+    assert_int_equal(
+        cb_mesh_read_memory(r.body, r.len, CB_FMT_AUTO, "deformed.glb", NULL, &out, &err),
+        CB_OK);
     assert_int_equal(out.nverts, N);
     assert_memory_equal(out.tris, p.mesh.tris, 3 * p.mesh.ntris * sizeof *out.tris);
     double diag = cb_mesh_diagonal(&p.mesh), worst = 0;
@@ -158,7 +158,8 @@ static void a_gltf_the_reader_refuses_is_422_with_its_reason(void **state)
     snprintf(json, sizeof json, "%s", FX_GLTF_TETRA_JSON);
     char *at = strstr(json, "{\"byteLength\":120}");
     assert_non_null(at);
-    snprintf(at, sizeof json - (size_t)(at - json), "%s", "{\"byteLength\":120,\"uri\":\"t.bin\"}]}");
+    snprintf(at, sizeof json - (size_t)(at - json), "%s",
+             "{\"byteLength\":120,\"uri\":\"t.bin\"}]}");
     fx_gltf(json, NULL, 0, 0, &f);
     resp r = http("POST", "/v1/meshes", f.d, f.n, "Content-Type: model/gltf+json", NULL);
     json_t *o = assert_problem(&r, 422, "mesh-parse");
@@ -187,8 +188,8 @@ int main(void)
         cmocka_unit_test(a_glb_model_deforms_into_a_glb_with_positions_w_times_the_cage),
         cmocka_unit_test(a_gltf_the_reader_refuses_is_422_with_its_reason),
     };
-    int failed =
-        cmocka_run_group_tests_name("api_gltf", tests, api_main_setup, api_main_teardown);
+    int failed = cmocka_run_group_tests_name("api_gltf", tests, api_main_setup,
+                                             api_main_teardown);
     api_done();
     return failed;
 }

@@ -28,8 +28,9 @@ typedef struct gl_buf {
     unsigned char *p; /* the buffer's bytes (owned: decoded; else into the file) */
     size_t n;         /* byteLength */
     unsigned char *owned;
-    int is_bin;     /* the GLB BIN chunk */
-    size_t hdr_len; /* data: URI: length of "data:...;base64," */
+    int is_bin;      /* the GLB BIN chunk */
+    const char *hdr; /* data: URI: its "data:...;base64," (hdr_len bytes) */
+    size_t hdr_len;
 } gl_buf;
 
 typedef struct gl_doc {
@@ -188,6 +189,111 @@ static cb_result get_item(gl_doc *d, const char *key, long long i, const char *f
 }
 
 /* ------------------------------------------------------------------------ */
+/* The JSON text: locating values to replace                                   */
+
+static size_t js_ws(const char *s, size_t n, size_t i)
+{
+    while (i < n && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) i++;
+    return i;
+}
+
+static size_t js_string_end(const char *s, size_t n, size_t i)
+{
+    for (i++; i < n; i++) {
+        if (s[i] == '\\')
+            i++;
+        else if (s[i] == '"')
+            return i + 1;
+    }
+    return n;
+}
+
+/* The end of the value at i (text already validated by jansson). */
+static size_t js_skip(const char *s, size_t n, size_t i)
+{
+    i = js_ws(s, n, i);
+    if (i >= n) return n;
+    if (s[i] == '"') return js_string_end(s, n, i);
+    if (s[i] == '{' || s[i] == '[') {
+        int depth = 0;
+        for (; i < n; i++) {
+            if (s[i] == '"') {
+                i = js_string_end(s, n, i) - 1;
+            } else if (s[i] == '{' || s[i] == '[') {
+                depth++;
+            } else if (s[i] == '}' || s[i] == ']') {
+                if (--depth == 0) return i + 1;
+            }
+        }
+        return n;
+    }
+    while (i < n && s[i] && !strchr(",]} \t\r\n", s[i])) i++;
+    return i;
+}
+
+static int js_key_is(const char *k, size_t len, const char *key)
+{
+    if (len < 2) return 0;
+    if (!memchr(k, '\\', len))
+        return len - 2 == strlen(key) && memcmp(k + 1, key, len - 2) == 0;
+    json_t *v = json_loadb(k, len, JSON_DECODE_ANY, NULL);
+    int eq = v && json_is_string(v) && strcmp(json_string_value(v), key) == 0;
+    json_decref(v);
+    return eq;
+}
+
+/* Object at i: the span of member key's value; -1 when absent. */
+static int js_member(const char *s, size_t n, size_t i, const char *key, size_t *vs, size_t *ve)
+{
+    i = js_ws(s, n, i);
+    if (i >= n || s[i] != '{') return -1;
+    for (i++;;) {
+        i = js_ws(s, n, i);
+        if (i >= n || s[i] != '"') return -1;
+        size_t ks = i, ke = js_string_end(s, n, i);
+        i = js_ws(s, n, ke);
+        if (i >= n || s[i] != ':') return -1;
+        size_t v0 = js_ws(s, n, i + 1), v1 = js_skip(s, n, v0);
+        if (js_key_is(s + ks, ke - ks, key)) {
+            *vs = v0;
+            *ve = v1;
+            return 0;
+        }
+        i = js_ws(s, n, v1);
+        if (i >= n || s[i] != ',') return -1;
+        i++;
+    }
+}
+
+/* Array at i: the span of element k. */
+static int js_element(const char *s, size_t n, size_t i, size_t k, size_t *vs, size_t *ve)
+{
+    i = js_ws(s, n, i);
+    if (i >= n || s[i] != '[') return -1;
+    for (size_t e = 0, at = i + 1;; e++) {
+        size_t v0 = js_ws(s, n, at);
+        if (v0 >= n || s[v0] == ']') return -1;
+        size_t v1 = js_skip(s, n, v0);
+        if (e == k) {
+            *vs = v0;
+            *ve = v1;
+            return 0;
+        }
+        at = js_ws(s, n, v1);
+        if (at >= n || s[at] != ',') return -1;
+        at++;
+    }
+}
+
+/* root.key[k]: the span of that object. */
+static int js_item(const gl_doc *d, const char *key, size_t k, size_t *vs, size_t *ve)
+{
+    size_t a0, a1;
+    if (js_member(d->json, d->json_len, 0, key, &a0, &a1)) return -1;
+    return js_element(d->json, d->json_len, a0, k, vs, ve);
+}
+
+/* ------------------------------------------------------------------------ */
 /* Container and document                                                      */
 
 static void gl_close(gl_doc *d)
@@ -335,9 +441,18 @@ static cb_result gl_buffer(gl_doc *d, long long i, const char *from, gl_buf **ou
         b->p = d->bin;
         b->is_bin = 1;
     } else {
+        if (!json_is_string(uri))
+            return gfail(d, CB_ERR_PARSE, 0, -1, "%s.uri must be a string", path);
+        /* The URI's own text: jansson 2.14 may cut a long string short when
+         * an allocation fails, which would read as another URI. */
         const char *s = json_string_value(uri);
-        if (!s) return gfail(d, CB_ERR_PARSE, 0, -1, "%s.uri must be a string", path);
-        size_t n = json_string_length(uri);
+        size_t n = json_string_length(uri), o0, o1, u0, u1;
+        if (js_item(d, "buffers", (size_t)i, &o0, &o1) == 0 &&
+            js_member(d->json, d->json_len, o0, "uri", &u0, &u1) == 0 && u1 - u0 >= 2 &&
+            !memchr(d->json + u0, '\\', u1 - u0)) {
+            s = d->json + u0 + 1;
+            n = u1 - u0 - 2;
+        }
         const char *comma = memchr(s, ',', n);
         if (n < 5 || memcmp(s, "data:", 5) != 0)
             return gfail(d, CB_ERR_FORMAT, 0, -1,
@@ -361,6 +476,7 @@ static cb_result gl_buffer(gl_doc *d, long long i, const char *from, gl_buf **ou
                          "%s.byteLength is %lld but its data: URI holds %lld bytes", path, len,
                          got);
         b->p = b->owned;
+        b->hdr = s;
         b->hdr_len = h;
     }
     b->n = (size_t)len;
@@ -686,111 +802,6 @@ cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mes
 done:
     gl_close(&d);
     return r;
-}
-
-/* ------------------------------------------------------------------------ */
-/* The JSON text: locating values to replace                                   */
-
-static size_t js_ws(const char *s, size_t n, size_t i)
-{
-    while (i < n && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) i++;
-    return i;
-}
-
-static size_t js_string_end(const char *s, size_t n, size_t i)
-{
-    for (i++; i < n; i++) {
-        if (s[i] == '\\')
-            i++;
-        else if (s[i] == '"')
-            return i + 1;
-    }
-    return n;
-}
-
-/* The end of the value at i (text already validated by jansson). */
-static size_t js_skip(const char *s, size_t n, size_t i)
-{
-    i = js_ws(s, n, i);
-    if (i >= n) return n;
-    if (s[i] == '"') return js_string_end(s, n, i);
-    if (s[i] == '{' || s[i] == '[') {
-        int depth = 0;
-        for (; i < n; i++) {
-            if (s[i] == '"') {
-                i = js_string_end(s, n, i) - 1;
-            } else if (s[i] == '{' || s[i] == '[') {
-                depth++;
-            } else if (s[i] == '}' || s[i] == ']') {
-                if (--depth == 0) return i + 1;
-            }
-        }
-        return n;
-    }
-    while (i < n && s[i] && !strchr(",]} \t\r\n", s[i])) i++;
-    return i;
-}
-
-static int js_key_is(const char *k, size_t len, const char *key)
-{
-    if (len < 2) return 0;
-    if (!memchr(k, '\\', len))
-        return len - 2 == strlen(key) && memcmp(k + 1, key, len - 2) == 0;
-    json_t *v = json_loadb(k, len, JSON_DECODE_ANY, NULL);
-    int eq = v && json_is_string(v) && strcmp(json_string_value(v), key) == 0;
-    json_decref(v);
-    return eq;
-}
-
-/* Object at i: the span of member key's value; -1 when absent. */
-static int js_member(const char *s, size_t n, size_t i, const char *key, size_t *vs, size_t *ve)
-{
-    i = js_ws(s, n, i);
-    if (i >= n || s[i] != '{') return -1;
-    for (i++;;) {
-        i = js_ws(s, n, i);
-        if (i >= n || s[i] != '"') return -1;
-        size_t ks = i, ke = js_string_end(s, n, i);
-        i = js_ws(s, n, ke);
-        if (i >= n || s[i] != ':') return -1;
-        size_t v0 = js_ws(s, n, i + 1), v1 = js_skip(s, n, v0);
-        if (js_key_is(s + ks, ke - ks, key)) {
-            *vs = v0;
-            *ve = v1;
-            return 0;
-        }
-        i = js_ws(s, n, v1);
-        if (i >= n || s[i] != ',') return -1;
-        i++;
-    }
-}
-
-/* Array at i: the span of element k. */
-static int js_element(const char *s, size_t n, size_t i, size_t k, size_t *vs, size_t *ve)
-{
-    i = js_ws(s, n, i);
-    if (i >= n || s[i] != '[') return -1;
-    for (size_t e = 0, at = i + 1;; e++) {
-        size_t v0 = js_ws(s, n, at);
-        if (v0 >= n || s[v0] == ']') return -1;
-        size_t v1 = js_skip(s, n, v0);
-        if (e == k) {
-            *vs = v0;
-            *ve = v1;
-            return 0;
-        }
-        at = js_ws(s, n, v1);
-        if (at >= n || s[at] != ',') return -1;
-        at++;
-    }
-}
-
-/* root.key[k]: the span of that object. */
-static int js_item(const gl_doc *d, const char *key, size_t k, size_t *vs, size_t *ve)
-{
-    size_t a0, a1;
-    if (js_member(d->json, d->json_len, 0, key, &a0, &a1)) return -1;
-    return js_element(d->json, d->json_len, a0, k, vs, ve);
 }
 
 typedef struct gl_edit {
@@ -1129,7 +1140,7 @@ static cb_result write_patched(cb_format fmt, const cb_mesh *m, unsigned flags, 
         gl_buf *b;
         if ((r = gl_buffer(&d, (long long)i, "writing", &b))) goto done;
         static const char hdr[] = "data:application/octet-stream;base64,";
-        const char *h = bin0 ? hdr : json_string_value(uo);
+        const char *h = bin0 ? hdr : b->hdr;
         size_t hl = bin0 ? sizeof hdr - 1 : b->hdr_len;
         size_t o0, o1;
         if (js_item(&d, "buffers", i, &o0, &o1)) goto oom;

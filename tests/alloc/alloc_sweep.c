@@ -315,6 +315,73 @@ static cb_result sc_write_ply(long n)
     return write_mem(n, CB_FMT_PLY);
 }
 
+/* glTF: the tetrahedron with normals as .glb and as .gltf (base64 buffer). */
+static cb_result gltf_read(long n, int glb)
+{
+    fx_bytes bin, f;
+    fx_gltf_tetra_bin(&bin);
+    const char *json = glb ? FX_GLTF_TETRA_JSON
+                           : "{\"asset\":{\"version\":\"2.0\"},\"meshes\":[{\"primitives\":[{"
+                             "\"attributes\":{\"POSITION\":0,\"NORMAL\":1},\"indices\":2}]}],"
+                             "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,"
+                             "\"count\":4,"
+                             "\"type\":\"VEC3\"},{\"bufferView\":1,\"componentType\":5126,"
+                             "\"count\":4,\"type\":\"VEC3\"},{\"bufferView\":2,"
+                             "\"componentType\":5123,\"count\":12,\"type\":\"SCALAR\"}],"
+                             "\"bufferViews\":[{\"buffer\":0,\"byteLength\":48},{\"buffer\":0,"
+                             "\"byteOffset\":48,\"byteLength\":48},{\"buffer\":0,"
+                             "\"byteOffset\":96,"
+                             "\"byteLength\":24}],\"buffers\":[{\"byteLength\":120,\"uri\":"
+                             "\"data:application/octet-stream;base64,@BIN@\"}]}";
+    fx_gltf(json, bin.d, bin.n, glb, &f);
+    return read_mem(n, f.d, f.n, glb ? CB_FMT_GLB : CB_FMT_GLTF, glb ? "t.glb" : "t.gltf");
+}
+static cb_result sc_read_glb(long n)
+{
+    return gltf_read(n, 1);
+}
+static cb_result sc_read_gltf(long n)
+{
+    return gltf_read(n, 0);
+}
+
+/* The tetrahedron .glb moved and written back (positions, min / max and
+ * normals replaced), as .glb and as .gltf; the star as a new .glb. */
+static cb_result gltf_write(long n, cb_format fmt)
+{
+    fx_bytes bin, f;
+    fx_gltf_tetra_bin(&bin);
+    fx_gltf(FX_GLTF_TETRA_JSON, bin.d, bin.n, 1, &f);
+    cb_mesh m;
+    if (cb_mesh_read_memory(f.d, f.n, CB_FMT_GLB, "t.glb", NULL, &m, NULL)) die("glb mesh");
+    for (size_t i = 0; i < 3 * m.nverts; i += 3) m.verts[i + 2] += 0.5 * m.verts[i];
+    cb_write_options wo = {CB_WRITE_FACES | CB_WRITE_NORMALS};
+    void *d = NULL;
+    size_t size = 0;
+    cb_error e = {0};
+    arm(n);
+    cb_result r = cb_mesh_write_memory_opt(fmt, &m, &wo, &d, &size, &e);
+    if (r != CB_OK && d) st.not_zeroed = 1;
+    if (r == CB_OK) st.digest = digest_of(d, size);
+    free(d);
+    disarm();
+    expect_clean(r, NULL, 0, &e);
+    cb_mesh_free(&m);
+    return r;
+}
+static cb_result sc_write_glb(long n)
+{
+    return gltf_write(n, CB_FMT_GLB);
+}
+static cb_result sc_write_glb_as_gltf(long n)
+{
+    return gltf_write(n, CB_FMT_GLTF);
+}
+static cb_result sc_write_new_glb(long n)
+{
+    return write_mem(n, CB_FMT_GLB);
+}
+
 /* A deformed OBJ of quads with texture coordinates, split normals and
  * names written back with its normals recomputed (on a copy). */
 static cb_result sc_write_normals(long n)
@@ -774,6 +841,11 @@ static const scenario scenarios[] = {
     {"read-stl-ascii", sc_read_stl_ascii},
     {"read-stl-binary", sc_read_stl_bin},
     {"read-file", sc_read_file},
+    {"read-glb", sc_read_glb},
+    {"read-gltf", sc_read_gltf},
+    {"write-glb", sc_write_glb},
+    {"write-glb-as-gltf", sc_write_glb_as_gltf},
+    {"write-new-glb", sc_write_new_glb},
     {"write-obj", sc_write_obj},
     {"write-off", sc_write_off},
     {"write-ply", sc_write_ply},
