@@ -240,6 +240,20 @@ static void interleaved_positions_follow_the_byte_stride(void **state)
     cb_mesh_free(&m);
 }
 
+static void required_extensions_that_leave_the_geometry_alone_are_kept(void **state)
+{
+    (void)state;
+    fx_bytes f;
+    make(edit(FX_GLTF_TETRA_JSON, "\"scene\":0",
+              "\"extensionsUsed\":[\"KHR_materials_unlit\"],"
+              "\"extensionsRequired\":[\"KHR_materials_unlit\"],\"scene\":0"),
+         1, &f);
+    cb_mesh m;
+    read_ok(&f, CB_FMT_GLB, NULL, &m);
+    expect_tetra(&m);
+    cb_mesh_free(&m);
+}
+
 static void a_mesh_is_chosen_by_name(void **state)
 {
     (void)state;
@@ -313,6 +327,10 @@ static void bad_files_are_refused_with_the_place_and_the_reason(void **state)
     expect_error(
         edit(J, "\"scene\":0", "\"extensionsRequired\":[\"KHR_draco_mesh_compression\"]"), 1,
         CB_ERR_FORMAT, "extensionsRequired: \"KHR_draco_mesh_compression\" is not");
+    expect_error(edit(J, "\"scene\":0",
+                      "\"extensionsRequired\":[\"KHR_materials_unlit\",\"KHR_mesh_"
+                      "quantization\"]"),
+                 1, CB_ERR_FORMAT, "extensionsRequired: \"KHR_mesh_quantization\" is not");
     expect_error(edit(J, "\"POSITION\":0,", ""), 1, CB_ERR_FORMAT,
                  "meshes[0].primitives[0].attributes.POSITION: missing");
     expect_error(edit(J, "\"scene\":0", "\"scene\":0,\"scene\":1"), 1, CB_ERR_PARSE,
@@ -611,6 +629,7 @@ int main(void)
         cmocka_unit_test(gltf_with_a_base64_data_uri_reads_the_same),
         cmocka_unit_test(index_types_and_non_indexed_primitives_give_the_same_triangles),
         cmocka_unit_test(interleaved_positions_follow_the_byte_stride),
+        cmocka_unit_test(required_extensions_that_leave_the_geometry_alone_are_kept),
         cmocka_unit_test(a_mesh_is_chosen_by_name),
         cmocka_unit_test(bad_files_are_refused_with_the_place_and_the_reason),
         cmocka_unit_test(glb_container_errors_name_the_byte),

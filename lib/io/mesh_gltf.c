@@ -399,12 +399,19 @@ static cb_result gl_open(gl_doc *d, const void *data, size_t size, int want_glb,
     if (minv && strcmp(minv, "2.0") != 0)
         return gfail(d, CB_ERR_FORMAT, 0, -1,
                      "asset.minVersion \"%.32s\": only glTF 2.0 is read", minv);
+    /* Required extensions that change how buffers or attributes are read;
+     * others (materials, lights, ...) pass through. */
     json_t *req = json_object_get(d->root, "extensionsRequired");
-    if (req && json_array_size(req))
-        return gfail(d, CB_ERR_FORMAT, 0, -1, "extensionsRequired: \"%.64s\" is not supported",
-                     json_string_value(json_array_get(req, 0))
-                         ? json_string_value(json_array_get(req, 0))
-                         : "?");
+    for (size_t i = 0; i < json_array_size(req); i++) {
+        const char *x = json_string_value(json_array_get(req, i));
+        if (!x)
+            return gfail(d, CB_ERR_PARSE, 0, -1, "extensionsRequired[%zu] must be a string", i);
+        if (strstr(x, "compression") || strstr(x, "quantization"))
+            return gfail(d, CB_ERR_FORMAT, 0, -1,
+                         "extensionsRequired: \"%.64s\" is not supported (its meshes cannot be "
+                         "read without it)",
+                         x);
+    }
     json_t *bufs = json_object_get(d->root, "buffers");
     if (bufs && !json_is_array(bufs))
         return gfail(d, CB_ERR_PARSE, 0, -1, "buffers must be an array");
