@@ -364,6 +364,7 @@ static cb_result gl_open(gl_doc *d, const void *data, size_t size, int want_glb,
                 if (chunk != 1)
                     return gfail(d, CB_ERR_PARSE, 0, (long long)at,
                                  "a BIN chunk may only be the second chunk");
+                /* Written only through the copy write_patched makes. */
                 d->bin = (unsigned char *)(uintptr_t)(u + at + 8);
                 d->bin_len = clen;
                 d->bin_at = at + 8;
