@@ -13,7 +13,9 @@ before the run (and again whenever the run deletes it), or any the daemon
 has shown since.
 """
 
+import base64
 import hashlib
+import json
 import os
 import re
 import struct
@@ -26,7 +28,8 @@ import schemathesis
 from schemathesis.core.parameters import ParameterLocation
 from schemathesis.transport.serialization import Binary
 
-MESH_TYPES = ("model/obj", "model/x-off", "application/ply", "model/stl", "application/x-npy")
+MESH_TYPES = ("model/obj", "model/x-off", "application/ply", "model/stl", "model/gltf-binary",
+              "model/gltf+json", "application/x-npy")
 
 
 schemathesis.serializer.alias(list(MESH_TYPES), "application/octet-stream")
@@ -102,6 +105,27 @@ def write(fmt, verts, tris):
                 out.append(struct.pack("<3f", *verts[i]))
             out.append(b"\0\0")
         return b"".join(out)
+    if fmt in ("glb", "gltf"):
+        pos = b"".join(struct.pack("<3f", *v) for v in verts)
+        buf = pos + b"".join(struct.pack("<3I", *t) for t in tris)
+        doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+               "nodes": [{"mesh": 0}],
+               "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+               "accessors": [{"bufferView": 0, "componentType": 5126, "count": len(verts),
+                              "type": "VEC3", "min": [min(c) for c in zip(*verts)],
+                              "max": [max(c) for c in zip(*verts)]},
+                             {"bufferView": 1, "componentType": 5125, "count": 3 * len(tris),
+                              "type": "SCALAR"}],
+               "bufferViews": [{"buffer": 0, "byteLength": len(pos)},
+                               {"buffer": 0, "byteOffset": len(pos), "byteLength": len(buf) - len(pos)}],
+               "buffers": [{"byteLength": len(buf)}]}
+        if fmt == "gltf":
+            doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(buf).decode()
+            return json.dumps(doc).encode()
+        j = json.dumps(doc).encode()
+        j += b" " * (-len(j) % 4)
+        return (b"glTF" + struct.pack("<II", 2, 28 + len(j) + len(buf)) + struct.pack("<I", len(j)) + b"JSON" + j
+                + struct.pack("<I", len(buf)) + b"BIN\0" + buf)
     # A (C, 3) float64 .npy.
     header = "{'descr': '<f8', 'fortran_order': False, 'shape': (%d, 3), }" % len(verts)
     header += " " * (63 - (10 + len(header)) % 64) + "\n"
@@ -110,7 +134,8 @@ def write(fmt, verts, tris):
 
 
 FORMAT_OF = {"model/obj": "obj", "model/x-off": "off", "application/ply": "ply",
-             "model/stl": "stl", "application/octet-stream": "obj", "application/x-npy": "npy"}
+             "model/stl": "stl", "model/gltf-binary": "glb", "model/gltf+json": "gltf",
+             "application/octet-stream": "obj", "application/x-npy": "npy"}
 
 
 def real_file(case, verts, tris):
