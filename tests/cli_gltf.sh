@@ -145,5 +145,42 @@ rc=$?
 check "without --gltf-mesh the first mesh is read (4 vertices, not the weights' 36)" \
     sh -c "[ $rc = 2 ] && grep -q 'has 4 vertices but the weights were computed for 36' '$T/err'"
 
+# Cages may be glTF too: the cube and its shear as .glb, the result the same.
+"$P" - "$T" <<'PY'
+import json, struct, sys
+T = sys.argv[1]
+def glb_of(obj, out):
+    v, f = [], []
+    for line in open(obj):
+        w = line.split()
+        if w and w[0] == "v": v.append([float(x) for x in w[1:4]])
+        if w and w[0] == "f":
+            q = [int(x) - 1 for x in w[1:]]
+            for k in range(1, len(q) - 1): f += [q[0], q[k], q[k + 1]]
+    pos = b"".join(struct.pack("<3f", *p) for p in v)
+    buf = pos + struct.pack("<%dI" % len(f), *f)
+    doc = {"asset": {"version": "2.0"}, "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": len(v), "type": "VEC3",
+                          "min": [min(c) for c in zip(*v)], "max": [max(c) for c in zip(*v)]},
+                         {"bufferView": 1, "componentType": 5125, "count": len(f), "type": "SCALAR"}],
+           "bufferViews": [{"buffer": 0, "byteLength": len(pos)},
+                           {"buffer": 0, "byteOffset": len(pos), "byteLength": 4 * len(f)}],
+           "buffers": [{"byteLength": len(buf)}]}
+    j = json.dumps(doc).encode(); j += b" " * (-len(j) % 4)
+    open(out, "wb").write(b"glTF" + struct.pack("<II", 2, 28 + len(j) + len(buf)) + struct.pack("<I", len(j))
+                          + b"JSON" + j + struct.pack("<I", len(buf)) + b"BIN\0" + buf)
+glb_of(T + "/cage.obj", T + "/cage.glb")
+glb_of(T + "/shear.obj", T + "/shear.glb")
+PY
+"$CB" check "$T/cage.glb" >"$T/check.out"
+check "cagebind check accepts a .glb cage" grep -q 'verdict *ok' "$T/check.out"
+"$CB" bind "$T/scene.glb" "$T/cage.glb" --gltf-mesh Sheet --engine cpu --dtype f64 -o "$T/wg.npy" -q &&
+    "$CB" deform "$T/scene.glb" "$T/wg.npy" "$T/shear.glb" --gltf-mesh Sheet --engine cpu -o "$T/outg.glb" -q
+check "bound to a .glb cage and deformed by a .glb cage: the same positions" "$P" -c "
+import sys; sys.path.insert(0, '$T'); from glb import *
+a, abin = glb('$T/out.glb'); b, bbin = glb('$T/outg.glb')
+p, q = floats(abin, 0, 108), floats(bbin, 0, 108)
+assert max(abs(x - y) for x, y in zip(p, q)) < 1e-6"
+
 echo "1..$n"
 [ "$failed" -eq 0 ]
