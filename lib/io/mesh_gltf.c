@@ -477,7 +477,7 @@ static cb_result gl_buffer(gl_doc *d, long long i, const char *from, gl_buf **ou
         long long got = b64_decode(comma + 1, enc, b->owned);
         if (got < 0)
             return gfail(d, CB_ERR_PARSE, 0, -1,
-                         "%s.uri: invalid base64 at character %lld of the data", path,
+                         "%s.uri: invalid base64 at character %lld (0-based) of the URI", path,
                          -got - 1 + (long long)h);
         if ((unsigned long long)got < (unsigned long long)len)
             return gfail(d, CB_ERR_TRUNCATED, 0, -1,
@@ -581,9 +581,8 @@ static cb_result gl_accessor(gl_doc *d, long long ai, const char *from, size_t m
     if ((unsigned long long)aoff > room || elem > room - (size_t)aoff ||
         (a->count - 1) > (room - (size_t)aoff - elem) / a->stride)
         return gfail(d, CB_ERR_TRUNCATED, 0, -1,
-                     "%s: %zu elements of %zu bytes every %zu from byte %lld run past the end "
-                     "of "
-                     "%s (%lld bytes)",
+                     "%s: %zu elements of %zu bytes every %zu from byte %lld run past "
+                     "the end of %s (%lld bytes)",
                      path, a->count, elem, a->stride, aoff, vpath, vlen);
     if ((size_t)(voff + aoff) % a->csize)
         return gfail(d, CB_ERR_PARSE, 0, -1,
