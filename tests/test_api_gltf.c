@@ -1,6 +1,7 @@
 /* glTF through the REST API: a .glb model and a .gltf cage uploaded (sniffed
  * or declared), bound, and deformed into a GLB whose positions are W V' and
- * whose other bytes are the upload's; conversions by ?format=; a glTF the
+ * whose other bytes are the upload's; conversions by ?format= (an OBJ model
+ * into a new GLB too); a glTF the
  * reader refuses answers 422 with the reader's message. One daemon for the
  * file (tests/api/harness.h). */
 #include <setjmp.h>
@@ -181,11 +182,53 @@ static void a_gltf_the_reader_refuses_is_422_with_its_reason(void **state)
     resp_free(&r);
 }
 
+static void an_obj_model_deforms_into_a_new_glb_on_request(void **state)
+{
+    (void)state;
+    api_pair p;
+    pair_setup(&p, __func__);
+    char binding[80], path[512];
+    bind_done(&p, "mvc", "fp64", "{}", binding);
+    /* The cage moved by (1, 2, 3): MVC moves every point with it. */
+    cb_mesh dm = p.cage;
+    double *def = malloc(3 * p.cage.nverts * sizeof *def);
+    for (size_t i = 0; i < 3 * p.cage.nverts; i++)
+        def[i] = p.cage.verts[i] + (double)(i % 3 + 1);
+    dm.verts = def;
+    size_t dlen;
+    char *dtext = obj_text(&dm, &dlen);
+    snprintf(path, sizeof path, "/v1/bindings/%s/deform?format=glb", binding);
+    resp r = http("POST", path, dtext, dlen, "Content-Type: model/obj", NULL);
+    assert_int_equal(r.status, 200);
+    char ct[64];
+    assert_string_equal(header(&r, "Content-Type", ct, sizeof ct), "model/gltf-binary");
+    cb_mesh out;
+    cb_error err;
+    assert_int_equal(cb_mesh_read_memory(r.body, r.len, CB_FMT_GLB, "d.glb", NULL, &out, &err),
+                     CB_OK);
+    assert_int_equal(out.nverts, p.mesh.nverts);
+    assert_memory_equal(out.tris, p.mesh.tris, 3 * p.mesh.ntris * sizeof *out.tris);
+    for (size_t i = 0; i < 3 * out.nverts; i++)
+        assert_true(fabs(out.verts[i] - (p.mesh.verts[i] + (double)(i % 3 + 1))) < 1e-6);
+    cb_mesh_free(&out);
+    resp_free(&r);
+    snprintf(path, sizeof path, "/v1/bindings/%s/deform?format=fbx", binding);
+    r = http("POST", path, dtext, dlen, "Content-Type: model/obj", NULL);
+    json_t *o = assert_problem(&r, 400, "bad-parameter");
+    assert_non_null(strstr(detail_of(o), "expected obj, off, ply, gltf, glb or npy"));
+    json_decref(o);
+    resp_free(&r);
+    free(dtext);
+    free(def);
+    pair_free(&p);
+}
+
 int main(void)
 {
     api_init();
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(a_glb_model_deforms_into_a_glb_with_positions_w_times_the_cage),
+        cmocka_unit_test(an_obj_model_deforms_into_a_new_glb_on_request),
         cmocka_unit_test(a_gltf_the_reader_refuses_is_422_with_its_reason),
     };
     int failed = cmocka_run_group_tests_name("api_gltf", tests, api_main_setup,
