@@ -4,7 +4,8 @@
 # bound by name (--gltf-mesh) and deformed by a sheared cage. The output
 # .glb is the input with the sheet's positions, their min / max and its
 # normals replaced: every other JSON value and buffer byte is the input's.
-# Also .gltf output, and the errors a user meets. Prints TAP lines.
+# Also .gltf output, glTF cages, the errors a user meets, and the same
+# through a daemon on a loopback port. Prints TAP lines.
 set -u
 BUILD=${1:?usage: cli_gltf.sh BUILD_DIR}
 . "$(dirname "$0")/lib.sh"
@@ -181,6 +182,30 @@ import sys; sys.path.insert(0, '$T'); from glb import *
 a, abin = glb('$T/out.glb'); b, bbin = glb('$T/outg.glb')
 p, q = floats(abin, 0, 108), floats(bbin, 0, 108)
 assert max(abs(x - y) for x, y in zip(p, q)) < 1e-6"
+
+# Through a server: the upload's first mesh (the floor) is bound, and the
+# deformed answer is the .glb with only the floor's positions changed.
+if start_daemon --workers 1; then
+    "$CB" --server "$URL" bind "$T/scene.glb" "$T/cage.obj" --method mvc --precision fp64 \
+        --dtype f64 -o "$T/rw.npy" --json >"$T/rbind.out" 2>"$T/err"
+    bid=$(sed -n 's/^  "id": "\(sha256:[0-9a-f]*\)",*$/\1/p' "$T/rbind.out" | head -n 1)
+    check "remote bind of a .glb succeeds and names its binding" test -n "$bid"
+    "$CB" --server "$URL" deform --binding "$bid" "$T/shear.obj" -o "$T/rout.glb" -q 2>"$T/err"
+    check "remote deform answers a .glb" test $? -eq 0
+    "$CB" bind "$T/scene.glb" "$T/cage.obj" --engine cpu --dtype f64 -o "$T/lw.npy" -q &&
+        "$CB" deform "$T/scene.glb" "$T/lw.npy" "$T/shear.obj" --engine cpu -o "$T/lout.glb" -q
+    check "the server's .glb: the floor moved as locally, the sheet's bytes as uploaded" "$P" -c "
+import sys; sys.path.insert(0, '$T'); from glb import *
+a, abin = glb('$T/scene.glb'); r, rbin = glb('$T/rout.glb'); l, lbin = glb('$T/lout.glb')
+at = a['bufferViews'][4]['byteOffset']
+p, q = floats(rbin, at, 12), floats(lbin, at, 12)
+assert max(abs(x - y) for x, y in zip(p, q)) < 1e-6, (p, q)
+assert floats(abin, at, 12) != p
+assert rbin[:at] == abin[:at] and rbin[at + 48:] == abin[at + 48:]
+assert r['accessors'][4]['min'] == l['accessors'][4]['min']"
+else
+    fail "the daemon starts" "$(cat "$T/daemon.log")"
+fi
 
 echo "1..$n"
 [ "$failed" -eq 0 ]
