@@ -358,6 +358,13 @@ static void bad_files_are_refused_with_the_place_and_the_reason(void **state)
                  1, CB_ERR_FORMAT, "buffers[0].uri: only base64 data: URIs are read");
     expect_error(edit(J, "{\"byteLength\":120}", "{\"byteLength\":121}"), 1, CB_ERR_TRUNCATED,
                  "buffers[0].byteLength is 121 but the BIN chunk holds 120 bytes");
+    /* A NUL byte inside the JSON (trailing ones are GLB padding). */
+    make(FX_GLTF_TETRA_JSON, 0, &f);
+    char *zero = strstr((char *)f.d, "\"count\":4,") + 9;
+    memmove(zero + 1, zero, f.n - (size_t)(zero - (char *)f.d));
+    *zero = 0;
+    f.n++;
+    expect_error_in(&f, CB_FMT_GLTF, NULL, CB_ERR_PARSE, "t.glb:1: JSON: a NUL byte");
     /* NaN position. */
     fx_gltf_tetra_bin(&bin);
     float nan = NAN;

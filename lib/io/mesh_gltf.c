@@ -375,8 +375,14 @@ static cb_result gl_open(gl_doc *d, const void *data, size_t size, int want_glb,
         d->json = data;
         d->json_len = size;
     }
-    /* NUL padding some exporters write instead of spaces. */
+    /* NUL padding some exporters write instead of spaces. Any other NUL is
+     * not JSON (jansson 2.14 lets one pass after a number). */
     while (d->json_len && d->json[d->json_len - 1] == 0) d->json_len--;
+    const char *nul = memchr(d->json, 0, d->json_len);
+    if (nul)
+        return gfail(d, CB_ERR_PARSE, d->glb ? 0 : cbio_line_of(d->json, nul),
+                     d->glb ? (long long)(d->json_at + (size_t)(nul - d->json)) : -1,
+                     "JSON: a NUL byte");
     json_error_t je;
     d->root = json_loadb(d->json, d->json_len, JSON_REJECT_DUPLICATES, &je);
     if (!d->root) d->root = json_loadb(d->json, d->json_len, JSON_REJECT_DUPLICATES, &je);
@@ -820,6 +826,7 @@ typedef struct gl_edits {
     gl_edit e[8];
     size_t n;
     int oom;
+    int lost; /* a member jansson has that the text scan did not find */
 } gl_edits;
 
 static void edit_add(gl_edits *E, size_t at, size_t end, char *text)
@@ -832,10 +839,10 @@ static void edit_add(gl_edits *E, size_t at, size_t end, char *text)
     E->e[E->n++] = (gl_edit){at, end, text};
 }
 
-/* Sets member key of the object at [o0, o1) to text (replaced or inserted
- * first). */
+/* Sets member key of the object at [o0, o1) to text: replaced when it
+ * exists (as jansson read it), else inserted first. */
 static void edit_member(gl_edits *E, const gl_doc *d, size_t o0, const char *key,
-                        const char *text)
+                        const char *text, int exists)
 {
     size_t vs, ve, tl = strlen(text);
     char *t;
@@ -843,6 +850,10 @@ static void edit_member(gl_edits *E, const gl_doc *d, size_t o0, const char *key
         t = malloc(tl + 1);
         if (t) memcpy(t, text, tl + 1);
         edit_add(E, vs, ve, t);
+        return;
+    }
+    if (exists) {
+        E->lost = 1;
         return;
     }
     size_t at = js_ws(d->json, d->json_len, o0) + 1;
@@ -903,14 +914,14 @@ static void minmax_edits(gl_edits *E, const gl_doc *d, const gl_acc *a, const fl
 {
     size_t o0, o1;
     if (js_item(d, "accessors", a->index, &o0, &o1)) {
-        E->oom = 1; /* cannot happen: jansson found the accessor */
+        E->lost = 1; /* jansson found the accessor */
         return;
     }
     char *t;
     if (always || a->has_min) {
         t = vec3_text(lo);
         if (t)
-            edit_member(E, d, o0, "min", t);
+            edit_member(E, d, o0, "min", t, a->has_min);
         else
             E->oom = 1;
         free(t);
@@ -918,7 +929,7 @@ static void minmax_edits(gl_edits *E, const gl_doc *d, const gl_acc *a, const fl
     if (always || a->has_max) {
         t = vec3_text(hi);
         if (t)
-            edit_member(E, d, o0, "max", t);
+            edit_member(E, d, o0, "max", t, a->has_max);
         else
             E->oom = 1;
         free(t);
@@ -1150,13 +1161,20 @@ static cb_result write_patched(cb_format fmt, const cb_mesh *m, unsigned flags, 
         const char *h = bin0 ? hdr : b->hdr;
         size_t hl = bin0 ? sizeof hdr - 1 : b->hdr_len;
         size_t o0, o1;
-        if (js_item(&d, "buffers", i, &o0, &o1)) goto oom;
+        if (js_item(&d, "buffers", i, &o0, &o1)) {
+            E.lost = 1;
+            continue;
+        }
         char *t = uri_text(h, hl, b->p, b->n);
         if (!t) goto oom;
-        edit_member(&E, &d, o0, "uri", t);
+        edit_member(&E, &d, o0, "uri", t, !bin0);
         free(t);
     }
     if (E.oom) goto oom;
+    if (E.lost) {
+        r = cbi_err(err, CB_ERR_INTERNAL, "cannot find a member of the glTF JSON to replace");
+        goto done;
+    }
     size_t jl;
     js = edits_apply(&E, d.json, d.json_len, &jl);
     if (!js) goto oom;
