@@ -345,6 +345,12 @@ static void bad_files_are_refused_with_the_place_and_the_reason(void **state)
     expect_error(edit(J, "{\"bufferView\":2,", "{\"bufferView\":0,\"byteOffset\":24,"), 1,
                  CB_ERR_FORMAT,
                  "accessors[2] (indices) shares bytes with accessors[0] (POSITION)");
+    expect_error(edit(J, "{\"bufferView\":2,", "{\"bufferView\":1,"), 1, CB_ERR_FORMAT,
+                 "accessors[2] (indices) shares bytes with accessors[1] (NORMAL)");
+    expect_error(edit(J, "\"NORMAL\":1", "\"TEXCOORD_0\":0"), 1, CB_ERR_FORMAT,
+                 "accessors[0] (TEXCOORD_0) shares bytes with accessors[0] (POSITION)");
+    expect_error(edit(J, "\"NORMAL\":1", "\"NORMAL\":1,\"COLOR_0\":9"), 1, CB_ERR_RANGE,
+                 "COLOR_0: accessors[9] does not exist (the file has 3)");
     /* .gltf: a JSON syntax error names its line; bad base64. */
     fx_bytes bin, f;
     fx_gltf("{\"asset\":{\"version\":\"2.0\"},\n\"meshes\":[,]}", NULL, 0, 0, &f);

@@ -732,6 +732,38 @@ static cb_result gl_normals(gl_doc *d, json_t *prim, const char *path, const gl_
     return CB_OK;
 }
 
+/* What a write changes (the positions, the normals) must share no byte with
+ * anything else the primitive reads: its other attributes, its indices. */
+static cb_result gl_no_aliasing(gl_doc *d, json_t *prim, const char *path, const gl_acc *pa,
+                                const gl_acc *na, const gl_acc *ia)
+{
+    const gl_acc *w[2] = {pa, na};
+    const char *wname[2] = {"POSITION", "NORMAL"};
+    json_t *attrs = json_object_get(prim, "attributes"), *v;
+    const char *key;
+    json_object_foreach(attrs, key, v)
+    {
+        if (strcmp(key, "POSITION") == 0 || strcmp(key, "NORMAL") == 0) continue;
+        if (!json_is_integer(v))
+            return gfail(d, CB_ERR_PARSE, 0, -1, "%s.attributes.%.64s must be an integer", path,
+                         key);
+        gl_acc o;
+        cb_result r = gl_accessor(d, json_integer_value(v), key, (size_t)-1, &o);
+        if (r) return r;
+        for (int k = 0; k < 2; k++)
+            if (acc_overlap(&o, w[k]))
+                return gfail(d, CB_ERR_FORMAT, 0, -1,
+                             "accessors[%zu] (%.64s) shares bytes with accessors[%zu] (%s)",
+                             o.index, key, w[k]->index, wname[k]);
+    }
+    for (int k = 0; k < 2; k++)
+        if (acc_overlap(ia, w[k]))
+            return gfail(d, CB_ERR_FORMAT, 0, -1,
+                         "accessors[%zu] (indices) shares bytes with accessors[%zu] (%s)",
+                         ia->index, w[k]->index, wname[k]);
+    return CB_OK;
+}
+
 cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mesh_name,
                          cbio_builder *b, size_t *mesh_index)
 {
@@ -743,8 +775,9 @@ cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mes
     if (!r) r = gl_primitive(&d, mesh_name, 0, mesh_index, &prim, path, sizeof path);
     if (!r) r = gl_positions(&d, prim, path, b->max_v, &pa);
     if (r) goto done;
-    if (!(b->skip & CB_READ_SKIP_ATTRIBUTES) && (r = gl_normals(&d, prim, path, &pa, &na)))
-        goto done;
+    /* Checked whatever is kept: a file reads the same with every option. */
+    if ((r = gl_normals(&d, prim, path, &pa, &na))) goto done;
+    memset(&ia, 0, sizeof ia);
     size_t nidx = pa.count;
     int indexed = json_object_get(prim, "indices") != NULL;
     if (indexed) {
@@ -762,13 +795,8 @@ cb_result cbio_read_gltf(const char *data, size_t size, int glb, const char *mes
             goto done;
         }
         nidx = ia.count;
-        if (acc_overlap(&ia, &pa)) {
-            r = gfail(&d, CB_ERR_FORMAT, 0, -1,
-                      "accessors[%zu] (indices) shares bytes with accessors[%zu] (POSITION)",
-                      ia.index, pa.index);
-            goto done;
-        }
     }
+    if ((r = gl_no_aliasing(&d, prim, path, &pa, &na, &ia))) goto done;
     if (nidx % 3) {
         r = gfail(&d, CB_ERR_PARSE, 0, -1, "%s: %zu %s do not make whole triangles", path, nidx,
                   indexed ? "indices" : "vertices (no indices)");
