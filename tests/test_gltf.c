@@ -143,6 +143,37 @@ static void gltf_with_a_base64_data_uri_reads_the_same(void **state)
     expect_error_in(&g, CB_FMT_GLTF, NULL, CB_ERR_TRUNCATED, "bufferViews[2]: bytes 96 + 24");
 }
 
+static void an_escaped_data_uri_reads_and_writes_back(void **state)
+{
+    (void)state;
+    /* "\/" and "\t" escapes in the URI, as some JSON writers make. */
+    fx_bytes bin, f;
+    fx_gltf_tetra_bin(&bin);
+    const char *j = edit(FX_GLTF_TETRA_JSON, "{\"byteLength\":120}",
+                         "{\"byteLength\":120,\"uri\":\"data:application\\/octet-stream;x=\\t;"
+                         "base64,@BIN@\"}");
+    char copy[8192];
+    snprintf(copy, sizeof copy, "%s", j);
+    fx_gltf(copy, bin.d, bin.n, 0, &f);
+    cb_mesh m, back;
+    read_ok(&f, CB_FMT_GLTF, NULL, &m);
+    expect_tetra(&m);
+    m.verts[0] = -1;
+    cb_write_options wo = {CB_WRITE_FACES};
+    void *data;
+    size_t n;
+    cb_error err;
+    assert_int_equal(cb_mesh_write_memory_opt(CB_FMT_GLTF, &m, &wo, &data, &n, &err), CB_OK);
+    assert_int_equal(read_exact(data, n, CB_FMT_GLTF, NULL, &back, &err), CB_OK);
+    assert_true(back.verts[0] == -1);
+    char *js = strndup(data, n);
+    assert_non_null(strstr(js, "\"uri\":\"data:application/octet-stream;x=\\u0009;base64,"));
+    free(js);
+    free(data);
+    cb_mesh_free(&back);
+    cb_mesh_free(&m);
+}
+
 static void index_types_and_non_indexed_primitives_give_the_same_triangles(void **state)
 {
     (void)state;
@@ -640,6 +671,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(glb_reads_positions_and_indices_of_the_first_primitive),
         cmocka_unit_test(gltf_with_a_base64_data_uri_reads_the_same),
+        cmocka_unit_test(an_escaped_data_uri_reads_and_writes_back),
         cmocka_unit_test(index_types_and_non_indexed_primitives_give_the_same_triangles),
         cmocka_unit_test(interleaved_positions_follow_the_byte_stride),
         cmocka_unit_test(required_extensions_that_leave_the_geometry_alone_are_kept),

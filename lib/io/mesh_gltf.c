@@ -964,18 +964,33 @@ static void minmax_edits(gl_edits *E, const gl_doc *d, const gl_acc *a, const fl
     }
 }
 
-/* "data:...;base64," + the buffer encoded, as a JSON string. */
+/* "data:...;base64," (hdr, as decoded: escaped again here) + the buffer
+ * encoded, as a JSON string. */
 static char *uri_text(const char *hdr, size_t hl, const unsigned char *p, size_t n)
 {
+    if (n > (size_t)-1 / 2) return NULL;
     size_t enc = 4 * ((n + 2) / 3);
-    if (n > ((size_t)-1 - hl - 4) / 2) return NULL;
-    char *t = malloc(hl + enc + 3);
+    if (hl > ((size_t)-1 - enc - 3) / 6) return NULL;
+    char *t = malloc(6 * hl + enc + 3);
     if (!t) return NULL;
-    t[0] = '"';
-    memcpy(t + 1, hdr, hl);
-    b64_encode(p, n, t + 1 + hl);
-    t[1 + hl + enc] = '"';
-    t[2 + hl + enc] = 0;
+    size_t w = 0;
+    t[w++] = '"';
+    for (size_t i = 0; i < hl; i++) {
+        unsigned char c = (unsigned char)hdr[i];
+        if (c == '"' || c == '\\') {
+            t[w++] = '\\';
+            t[w++] = (char)c;
+        } else if (c < 0x20) {
+            snprintf(t + w, 7, "\\u%04x", c);
+            w += 6;
+        } else {
+            t[w++] = (char)c;
+        }
+    }
+    b64_encode(p, n, t + w);
+    w += enc;
+    t[w++] = '"';
+    t[w] = 0;
     return t;
 }
 
