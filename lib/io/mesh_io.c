@@ -1,8 +1,8 @@
 /* Mesh input: format names and sniffing, the reader entry points. The
  * formats live in mesh_obj.c, mesh_off.c, mesh_ply.c, mesh_stl.c and
- * mesh_gltf.c, the
- * tokenizer they share in mesh_text.c, the builder they feed in
- * mesh_build.c, writers in mesh_write.c. */
+ * mesh_gltf.c (which also writes glTF), the tokenizer they share in
+ * mesh_text.c, the builder they feed in mesh_build.c, writers in
+ * mesh_write.c. */
 #include "io/mesh_io_internal.h"
 
 #include <ctype.h>
