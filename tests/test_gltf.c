@@ -409,6 +409,11 @@ static void bad_files_are_refused_with_the_place_and_the_reason(void **state)
     fx_gltf(J, bin.d, bin.n, 1, &f);
     expect_error_in(&f, CB_FMT_GLB, NULL, CB_ERR_NONFINITE,
                     "accessors[0] (POSITION): vertex 1 (0-based) is (1, nan, 0), not finite");
+    fx_gltf_tetra_bin(&bin);
+    memcpy(bin.d + 48 + 36 + 8, &nan, 4);
+    fx_gltf(J, bin.d, bin.n, 1, &f);
+    expect_error_in(&f, CB_FMT_GLB, NULL, CB_ERR_NONFINITE,
+                    "accessors[1] (NORMAL): normal 3 (0-based) is not finite");
     /* An index past the vertices. */
     fx_gltf_tetra_bin(&bin);
     uint16_t nine = 9;

@@ -729,6 +729,15 @@ static cb_result gl_normals(gl_doc *d, json_t *prim, const char *path, const gl_
         return gfail(d, CB_ERR_FORMAT, 0, -1,
                      "accessors[%zu] (NORMAL) shares bytes with accessors[%zu] (POSITION)",
                      a->index, pa->index);
+    /* Kept where no face gives a vertex a new one: they must be numbers. */
+    for (size_t i = 0; i < 3 * nv; i++) {
+        float f = get_f32(a->p + i / 3 * a->stride + 4 * (i % 3));
+        if (!isfinite(f))
+            return gfail(d, CB_ERR_NONFINITE, 0,
+                         a->file_at >= 0 ? a->file_at + (long long)(i / 3 * a->stride) : -1,
+                         "accessors[%zu] (NORMAL): normal %zu (0-based) is not finite",
+                         a->index, i / 3);
+    }
     return CB_OK;
 }
 
