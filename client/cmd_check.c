@@ -27,6 +27,11 @@ static void print_report(const char *path, const cb_cage_report *r)
         printf("  genus            %ld (Euler characteristic %ld)\n", r->genus, r->euler);
     else
         printf("  genus            n/a (Euler characteristic %ld)\n", r->euler);
+    if (r->quads)
+        printf("  quads            %zu (least planar: face %zu, %.3g of its size; %zu above "
+               "%g)\n",
+               r->quads, r->quad_planarity_face, r->quad_planarity_max, r->nonplanar_quads,
+               CB_QUAD_NONPLANAR_REL);
     if (r->has_points)
         printf("  model vertices   %zu inside, %zu outside, %zu on the cage\n", r->inside,
                r->outside, r->on);
@@ -82,6 +87,13 @@ int cmd_check(int argc, char **argv)
         rc = cli_print_json(cb_cage_report_json(&rep));
     else
         print_report(a.pos[0], &rep);
+    if (!rc && rep.nonplanar_quads)
+        fprintf(stderr,
+                "cagebind: %s: warning: %zu of %zu quads are strongly non-planar (face %zu: "
+                "%.3g of its size, above %g); triangle methods depend on the diagonal there, "
+                "qmvc does not\n",
+                a.pos[0], rep.nonplanar_quads, rep.quads, rep.quad_planarity_face,
+                rep.quad_planarity_max, CB_QUAD_NONPLANAR_REL);
     if (!rc && verdict == CB_ERR_CAGE) {
         fprintf(stderr, "cagebind: %s: cage refused: %s\n", a.pos[0], rep.reason);
         rc = 2;

@@ -861,6 +861,7 @@ components:
         engine: {type: string, description: "where it ran, <device>-<precision>: opencl-fp32, opencl-fp64 or cpu-fp64 (bindings stored by older releases keep their release string here)"}
         version: {type: string, description: the cagebind release that computed the weights}
         weights_version: {type: integer, description: what the weights are; part of the binding id}
+        triangulation: {type: string, description: "the rule that split the cage's polygons into the triangles the weights use (quad-shorter-diagonal,fan-convex,ear-clip; README, Formats)"}
         device: {type: string}
         points: {type: integer}
         columns: {type: integer}

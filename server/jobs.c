@@ -380,6 +380,7 @@ static json_t *binding_meta(const cbd_job_row *row, const cbd_binding_row *b, lo
         if (rep) json_object_set(meta, "report", rep);
         json_decref(ro);
     }
+    json_object_set_new(meta, "triangulation", json_string(CB_TRIANGULATION_RULE));
     char href[160];
     snprintf(href, sizeof href, "/v1/bindings/%s/weights", b->id);
     json_object_set_new(json_object_get(meta, "weights"), "href", json_string(href));

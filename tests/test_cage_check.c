@@ -453,6 +453,52 @@ static void nan_coordinate_and_empty_cage_are_refused(void **state)
     cb_mesh_free(&m);
 }
 
+/* A unit cube of quads whose corner (1, 1, 1) is raised by lift. */
+static void lifted_cube(double lift, cb_mesh *m)
+{
+    char text[512];
+    snprintf(text, sizeof text,
+             "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 %.17g\nv 0 1 1\n"
+             "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 3 4 8 7\nf 1 5 8 4\nf 2 3 7 6\n",
+             1 + lift);
+    cb_error err;
+    assert_int_equal(
+        cb_mesh_read_memory(text, strlen(text), CB_FMT_OBJ, "lift.obj", NULL, m, &err), CB_OK);
+}
+
+static void quads_report_their_distance_from_planar(void **state)
+{
+    (void)state;
+    cb_check_options opt = {.numbering = CB_FMT_OBJ};
+    cb_cage_report rep;
+    cb_error err;
+    cb_mesh m;
+    /* Only the top quad (face 2, 1-based) bends; the sides stay in x = 1 and
+     * y = 1. Its normal is the cross of the diagonals, (-l, -l, 2), every
+     * corner l / 2 / |n| from the plane, over the diagonal sqrt(2 + l^2). */
+    const double lifts[3] = {0, 0.2, 0.4};
+    for (int i = 0; i < 3; i++) {
+        double l = lifts[i];
+        lifted_cube(l, &m);
+        assert_int_equal(cb_cage_check(&m, &opt, &rep, &err), CB_OK);
+        assert_int_equal(rep.quads, 6);
+        double want = l / 2 / sqrt(4 + 2 * l * l) / sqrt(2 + l * l);
+        assert_true(fabs(rep.quad_planarity_max - want) < 1e-12);
+        if (l > 0) assert_int_equal(rep.quad_planarity_face, 2);
+        /* 0.035 for 0.2, 0.065 for 0.4: only the second is strongly bent. */
+        assert_int_equal(rep.nonplanar_quads, want > CB_QUAD_NONPLANAR_REL);
+        assert_int_equal(rep.nonplanar_quads, l > 0.3);
+        char *s = cb_cage_report_json(&rep);
+        json_t *o = json_loads(s, 0, NULL);
+        assert_true(fabs(json_real_value(json_object_get(o, "quad_planarity_max")) - want) <
+                    1e-15);
+        assert_int_equal(json_integer_value(json_object_get(o, "nonplanar_quads")), l > 0.3);
+        json_decref(o);
+        free(s);
+        cb_mesh_free(&m);
+    }
+}
+
 static void report_json_has_every_field(void **state)
 {
     cb_mesh m;
@@ -483,7 +529,8 @@ static void report_json_has_every_field(void **state)
                                  "components",           "euler"};
     for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++)
         assert_non_null(json_object_get(o, keys[i]));
-    assert_int_equal(json_object_size(o), 23);
+    assert_int_equal(json_integer_value(json_object_get(o, "quads")), 0);
+    assert_int_equal(json_object_size(o), 24);
     assert_null(json_object_get(o, "inside"));
     json_decref(o);
     free(s);
@@ -612,6 +659,7 @@ int main(void)
         cmocka_unit_test(degenerate_triangles_are_counted_and_refused),
         cmocka_unit_test(unused_and_duplicate_vertices_are_reported_not_refused),
         cmocka_unit_test(nan_coordinate_and_empty_cage_are_refused),
+        cmocka_unit_test(quads_report_their_distance_from_planar),
         cmocka_unit_test(report_json_has_every_field),
         cmocka_unit_test(obj_numbering_counts_vertices_and_faces_from_one),
         cmocka_unit_test(orient3d_is_exact_on_nearly_coplanar_points),

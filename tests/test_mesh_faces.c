@@ -92,7 +92,9 @@ static void check_faces(const cb_mesh *m)
                 assert_memory_equal(m->tris + 3 * t0, m->corners + m->face_start[f],
                                     3 * sizeof *m->tris);
             } else {
-                assert_true(rule == CB_TRI_FAN || rule == CB_TRI_EAR);
+                assert_true(rule == CB_TRI_FAN || rule == CB_TRI_EAR ||
+                            rule == CB_TRI_DIAGONAL);
+                assert_true(rule != CB_TRI_DIAGONAL || n == 4);
                 splits++;
                 ears += rule == CB_TRI_EAR;
             }
@@ -210,11 +212,17 @@ static void quad_cube_keeps_six_faces_in_corner_order_in_every_format(void **sta
         assert_int_equal(m.ntris, 12);
         for (size_t f = 0; f < 6; f++) {
             expect_face(&m, f, cube_quads[f], 4);
-            assert_int_equal(cb_mesh_face_rule(&m, f), CB_TRI_FAN);
-            /* The fan from the first corner, as the readers have always made it. */
+            assert_int_equal(cb_mesh_face_rule(&m, f), CB_TRI_DIAGONAL);
+            /* Square faces: both diagonals equal, so the split runs through
+             * the corner of least vertex index. */
             const uint32_t *q = cube_quads[f];
-            const uint32_t fan[6] = {q[0], q[1], q[2], q[0], q[2], q[3]};
-            assert_memory_equal(m.tris + 6 * f, fan, sizeof fan);
+            int s = 0;
+            for (int k = 1; k < 4; k++)
+                if (q[k] < q[s]) s = k;
+            s %= 2;
+            const uint32_t split[6] = {q[s], q[s + 1],       q[(s + 2) % 4],
+                                       q[s], q[(s + 2) % 4], q[(s + 3) % 4]};
+            assert_memory_equal(m.tris + 6 * f, split, sizeof split);
             assert_int_equal(cb_mesh_tri_face(&m, 2 * f), f);
             assert_int_equal(cb_mesh_tri_face(&m, 2 * f + 1), f);
         }
@@ -298,7 +306,33 @@ static void triangles_before_the_first_polygon_become_faces_too(void **state)
     const uint32_t tf[5] = {0, 1, 2, 2, 3};
     assert_memory_equal(m.tri_face, tf, sizeof tf);
     assert_int_equal(cb_mesh_face_rule(&m, 0), CB_TRI_AS_READ);
-    assert_int_equal(cb_mesh_face_rule(&m, 2), CB_TRI_FAN);
+    assert_int_equal(cb_mesh_face_rule(&m, 2), CB_TRI_DIAGONAL);
+    cb_mesh_free(&m);
+}
+
+static void a_convex_quad_splits_along_its_shorter_diagonal(void **state)
+{
+    (void)state;
+    /* A kite: 0-2 is 4 long, 1-3 is 2 long, so 1-3 whichever corner comes first. */
+    const char *text = "v 0 0 0\nv 2 -1 0\nv 4 0 0\nv 2 1 0\nf 1 2 3 4\nf 2 3 4 1\n";
+    cb_mesh m;
+    read_text(text, CB_FMT_OBJ, &m);
+    check_faces(&m);
+    const uint32_t t[12] = {1, 2, 3, 1, 3, 0, 1, 2, 3, 1, 3, 0};
+    assert_memory_equal(m.tris, t, sizeof t);
+    assert_int_equal(cb_mesh_face_rule(&m, 0), CB_TRI_DIAGONAL);
+    assert_int_equal(cb_mesh_face_rule(&m, 1), CB_TRI_DIAGONAL);
+    cb_mesh_free(&m);
+    /* The same kite listed from a tip: the split still joins the near corners. */
+    text = "v 0 0 0\nv 1 -2 0\nv 2 0 0\nv 1 2 0\nf 2 3 4 1\n";
+    read_text(text, CB_FMT_OBJ, &m);
+    const uint32_t u[6] = {2, 3, 0, 2, 0, 1};
+    assert_memory_equal(m.tris, u, sizeof u);
+    cb_mesh_free(&m);
+    /* A pentagon stays a fan from its first corner. */
+    text = "v 0 0 0\nv 2 0 0\nv 3 1 0\nv 1 2 0\nv -1 1 0\nf 1 2 3 4 5\n";
+    read_text(text, CB_FMT_OBJ, &m);
+    assert_int_equal(cb_mesh_face_rule(&m, 0), CB_TRI_FAN);
     cb_mesh_free(&m);
 }
 
@@ -1004,6 +1038,7 @@ int main(void)
         cmocka_unit_test(skipping_faces_alone_keeps_the_attributes_without_corners),
         cmocka_unit_test(a_file_of_triangles_stores_no_face_arrays),
         cmocka_unit_test(triangles_before_the_first_polygon_become_faces_too),
+        cmocka_unit_test(a_convex_quad_splits_along_its_shorter_diagonal),
         cmocka_unit_test(a_nonconvex_polygon_records_ear_clipping),
         cmocka_unit_test(obj_texcoords_normals_and_names_round_trip_values),
         cmocka_unit_test(obj_two_value_texcoords_are_packed_two_per_entry),

@@ -183,12 +183,13 @@ static void obj_backslash_continues_a_line(void **state)
     cb_mesh_free(&m);
 }
 
-static void obj_quad_becomes_a_fan_from_its_first_corner(void **state)
+static void obj_square_splits_along_the_diagonal_through_its_least_vertex(void **state)
 {
+    /* Equal diagonals: 1-3 (corners 2 and 4) holds vertex 0. */
     const char *text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 2 3 4 1\n";
     cb_mesh m;
     read_ok(text, CB_FMT_OBJ, &m);
-    const uint32_t t[] = {1, 2, 3, 1, 3, 0};
+    const uint32_t t[] = {2, 3, 0, 2, 0, 1};
     expect_tris(&m, t, 2);
     assert_int_equal(m.polys_split, 1);
     assert_int_equal(m.nonconvex_split, 0);
@@ -1033,7 +1034,7 @@ int main(void)
         cmocka_unit_test(obj_negative_indices_count_back_from_the_current_vertex),
         cmocka_unit_test(obj_faces_may_refer_to_later_vertices_and_unused_vertices_stay),
         cmocka_unit_test(obj_backslash_continues_a_line),
-        cmocka_unit_test(obj_quad_becomes_a_fan_from_its_first_corner),
+        cmocka_unit_test(obj_square_splits_along_the_diagonal_through_its_least_vertex),
         cmocka_unit_test(obj_nonconvex_hexagon_is_ear_clipped_inside_the_polygon),
         cmocka_unit_test(obj_errors_name_the_line_and_the_problem),
         cmocka_unit_test(nan_and_inf_coordinates_are_refused_in_every_text_format),

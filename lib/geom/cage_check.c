@@ -618,6 +618,46 @@ static void verdict(check_ctx *x, int fix)
     }
 }
 
+/* Planarity of each quad as read (see cb_cage_report). */
+static void quad_planarity(const check_ctx *x)
+{
+    const cb_mesh *m = x->cage;
+    cb_cage_report *rep = x->rep;
+    for (size_t f = 0; f < cb_mesh_face_count(m); f++) {
+        const uint32_t *c;
+        if (cb_mesh_face(m, f, &c, NULL) != 4) continue;
+        rep->quads++;
+        const double *v[4];
+        for (int k = 0; k < 4; k++) v[k] = m->verts + 3 * (size_t)c[k];
+        double a[3], b[3], n[3], ctr[3];
+        for (int i = 0; i < 3; i++) {
+            a[i] = v[2][i] - v[0][i], b[i] = v[3][i] - v[1][i];
+            ctr[i] = (v[0][i] + v[1][i] + v[2][i] + v[3][i]) / 4;
+        }
+        n[0] = a[1] * b[2] - a[2] * b[1];
+        n[1] = a[2] * b[0] - a[0] * b[2];
+        n[2] = a[0] * b[1] - a[1] * b[0];
+        double nl = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        double la = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+        double lb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+        double size = la > lb ? la : lb;
+        if (!(nl > 0) || !(size > 0)) continue; /* degenerate: reported as such */
+        double h = 0;
+        for (int k = 0; k < 4; k++) {
+            double d = fabs(n[0] * (v[k][0] - ctr[0]) + n[1] * (v[k][1] - ctr[1]) +
+                            n[2] * (v[k][2] - ctr[2])) /
+                       nl;
+            if (d > h) h = d;
+        }
+        double rel = h / size;
+        if (rel > CB_QUAD_NONPLANAR_REL) rep->nonplanar_quads++;
+        if (rel > rep->quad_planarity_max) {
+            rep->quad_planarity_max = rel;
+            rep->quad_planarity_face = f + (size_t)x->base;
+        }
+    }
+}
+
 cb_result cb_cage_check(cb_mesh *cage, const cb_check_options *opt, cb_cage_report *report,
                         cb_error *err)
 {
@@ -672,6 +712,7 @@ cb_result cb_cage_check(cb_mesh *cage, const cb_check_options *opt, cb_cage_repo
         goto cleanup;
     }
     x.diag = cb_mesh_diagonal(cage);
+    quad_planarity(&x);
     if ((r = check_vertices(&x))) goto cleanup;
     find_degenerate(&x);
     if ((r = check_edges(&x, err))) goto cleanup;
@@ -744,6 +785,12 @@ char *cb_cage_report_json(const cb_cage_report *rep)
     bad |= set_int(o, "genus", rep->genus);
     bad |= json_object_set_new(o, "ok", json_boolean(rep->ok));
     bad |= json_object_set_new(o, "reason", json_string(rep->reason));
+    bad |= set_int(o, "quads", (long long)rep->quads);
+    if (rep->quads) {
+        bad |= json_object_set_new(o, "quad_planarity_max", json_real(rep->quad_planarity_max));
+        bad |= set_int(o, "quad_planarity_face", (long long)rep->quad_planarity_face);
+        bad |= set_int(o, "nonplanar_quads", (long long)rep->nonplanar_quads);
+    }
     if (rep->has_points) {
         bad |= set_int(o, "inside", (long long)rep->inside);
         bad |= set_int(o, "outside", (long long)rep->outside);

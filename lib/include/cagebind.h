@@ -35,7 +35,7 @@ const char *cb_version(void);
 /* The weights' own version: what a bind computes for given inputs. It goes
  * into binding ids and sidecars and changes only when results change (a
  * new formula, a fixed bug), never with a release that computes the same. */
-#define CB_WEIGHTS_VERSION 1
+#define CB_WEIGHTS_VERSION 2
 
 /* ------------------------------------------------------------------------ */
 /* Results and errors                                                        */
@@ -77,16 +77,24 @@ void cb_error_format(const cb_error *err, char *buf, size_t cap);
 /* ------------------------------------------------------------------------ */
 /* Meshes                                                                     */
 
-/* How the triangles of one face as read were made. A polygon is projected
- * into the plane of its Newell normal; when it turns left at every corner
- * and once in total it is convex and becomes a fan from its first corner,
- * otherwise it is ear-clipped (Meisters 1975). A polygon with no plane
- * (collinear corners) is fanned too. */
+/* How the triangles of one face as read were made: the one triangulation
+ * rule of every method that uses triangles. A polygon is projected into the
+ * plane of its Newell normal; when it turns left at every corner and once in
+ * total it is convex: a convex quad is split along its shorter diagonal
+ * (ties: the diagonal through the corner of least vertex index), a larger
+ * convex polygon becomes a fan from its first corner. Anything else is
+ * ear-clipped (Meisters 1975). A polygon with no plane (collinear corners)
+ * is fanned. */
 typedef enum cb_tri_rule {
     CB_TRI_AS_READ = 0, /* a triangle in the file: one triangle, corners kept */
     CB_TRI_FAN,         /* n corners -> (c0 ck ck+1), k = 1 .. n-2 */
     CB_TRI_EAR,         /* ear clipping; n - 2 triangles, orientation kept */
+    CB_TRI_DIAGONAL,    /* convex quad: (c0 c1 c2)(c0 c2 c3) when |c0 c2| is the
+                         * shorter diagonal, else (c1 c2 c3)(c1 c3 c0) */
 } cb_tri_rule;
+
+/* The rule above as the sidecar and the binding metadata name it. */
+#define CB_TRIANGULATION_RULE "quad-shorter-diagonal,fan-convex,ear-clip"
 
 /* "No index": a corner without a texture coordinate or normal, a face before
  * the first g / o / usemtl statement. */
@@ -336,7 +344,23 @@ typedef struct cb_cage_report {
     /* Filled by cb_cage_check_points / the CLI with --mesh. */
     int has_points;
     size_t inside, outside, on;
+    /* Quads among the faces as read and their planarity: a quad's distance
+     * from planar is the largest distance of a corner from its best-fit
+     * plane (through the corners' centroid, normal to both diagonals: the
+     * plane halfway between the diagonal lines, which for a quad is the
+     * Newell plane), over its longer diagonal. A quad above
+     * CB_QUAD_NONPLANAR_REL is strongly non-planar: its triangulation, and so
+     * any triangle method's weights, depend on the diagonal chosen (qmvc
+     * uses the bilinear quad itself). Informational: no cage is refused for
+     * it. */
+    size_t quads;
+    size_t nonplanar_quads;     /* above CB_QUAD_NONPLANAR_REL */
+    double quad_planarity_max;  /* 0 for no quads */
+    size_t quad_planarity_face; /* the face as read where the max is (as
+                                   numbered for the file: see numbering) */
 } cb_cage_report;
+
+#define CB_QUAD_NONPLANAR_REL 0.05
 
 /* Validates a cage. When the cage is closed, manifold and consistently oriented
  * but inverted, it is flipped in place (unless no_fix_orientation) and

@@ -50,6 +50,28 @@ static json_t *cage_triangles(const cb_mesh *m)
     return a;
 }
 
+/* The faces as read, corners in file order (after any orientation fix of
+ * the triangles they keep the file's order). */
+static json_t *cage_faces(const cb_mesh *m)
+{
+    json_t *a = json_array();
+    for (size_t f = 0; a && f < cb_mesh_face_count(m); f++) {
+        const uint32_t *c;
+        size_t n = cb_mesh_face(m, f, &c, NULL);
+        json_t *e = json_array();
+        for (size_t k = 0; e && k < n; k++)
+            if (json_array_append_new(e, json_integer((json_int_t)c[k]))) {
+                json_decref(e);
+                e = NULL;
+            }
+        if (!e || json_array_append_new(a, e)) {
+            json_decref(a);
+            return NULL;
+        }
+    }
+    return a;
+}
+
 /* Parses an engine-made JSON object text; NULL text gives NULL, and *oom
  * (may be NULL) says whether jansson ran out of memory. */
 static json_t *parse_object(const char *text, int *oom)
@@ -203,6 +225,8 @@ static cb_result sidecar_build(const cb_binding_meta *meta, const char *path, js
         bad |= json_object_set_new(cage, "sha256", hash_value(meta->cage_hash));
         bad |= json_object_set_new(cage, "vertices", cage_vertices(meta->cage));
         bad |= json_object_set_new(cage, "triangles", cage_triangles(meta->cage));
+        bad |= json_object_set_new(cage, "faces", cage_faces(meta->cage));
+        bad |= json_object_set_new(cage, "triangulation", json_string(CB_TRIANGULATION_RULE));
         bad |= json_object_set_new(root, "format", json_string(SIDECAR_FORMAT));
         bad |= json_object_set_new(root, "format_version", json_integer(SIDECAR_VERSION));
         bad |= json_object_set_new(root, "version",

@@ -77,6 +77,26 @@ static void fan(const uint32_t *idx, size_t n, uint32_t *out)
     }
 }
 
+static double dist2(const double *verts, uint32_t a, uint32_t b)
+{
+    const double *p = verts + 3 * (size_t)a, *q = verts + 3 * (size_t)b;
+    double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+    return dx * dx + dy * dy + dz * dz;
+}
+
+/* The convex quad's split: along 0-2 -> (0 1 2)(0 2 3), along 1-3 ->
+ * (1 2 3)(1 3 0), both in the quad's orientation. */
+static void quad_split(const double *verts, const uint32_t *idx, uint32_t *out)
+{
+    double d02 = dist2(verts, idx[0], idx[2]), d13 = dist2(verts, idx[1], idx[3]);
+    uint32_t m02 = idx[0] < idx[2] ? idx[0] : idx[2], m13 = idx[1] < idx[3] ? idx[1] : idx[3];
+    int along02 = d02 < d13 || (d02 == d13 && m02 <= m13);
+    int s = along02 ? 0 : 1;
+    const uint32_t t[6] = {idx[s], idx[s + 1],       idx[(s + 2) % 4],
+                           idx[s], idx[(s + 2) % 4], idx[(s + 3) % 4]};
+    for (int k = 0; k < 6; k++) out[k] = t[k];
+}
+
 static int is_ear(const cbio_tri_scratch *s, size_t i)
 {
     size_t a = s->prev[i], c = s->next[i];
@@ -150,6 +170,10 @@ int cbio_triangulate(const double *verts, const uint32_t *idx, size_t n, uint32_
     }
     /* All left turns but winding twice (a pentagram) is not convex. */
     if (convex && fabs(turning - 2 * M_PI) > 1e-6) convex = 0;
+    if (convex && n == 4) {
+        quad_split(verts, idx, out);
+        return CB_TRI_DIAGONAL;
+    }
     if (convex) {
         fan(idx, n, out);
         return CB_TRI_FAN;

@@ -43,7 +43,7 @@ static void check_faces(const cb_mesh *m)
             size_t t0 = m->face_start[f] - 2 * f, t1 = m->face_start[f + 1] - 2 * (f + 1);
             for (size_t t = t0; t < t1; t++)
                 if (t >= m->ntris || m->tri_face[t] != f) abort();
-            if (m->face_rule[f] > CB_TRI_EAR) abort();
+            if (m->face_rule[f] > CB_TRI_DIAGONAL) abort();
             if ((m->face_rule[f] == CB_TRI_AS_READ) != (t1 - t0 == 1)) abort();
         }
         size_t nc = m->face_start[nf];
