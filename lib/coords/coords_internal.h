@@ -31,6 +31,33 @@ void cbi_mvc_ctx_free(cbi_mvc_ctx *c);
 int cbi_mvc_ctx_point(cbi_mvc_ctx *c, const double p[3], double tol, double *w, double *unnorm,
                       double *dist);
 
+/* One triangle (a, b, c) of a cage at p: its unnormalized mean value
+ * weights (the integral over its spherical projection of the barycentric
+ * coordinates divided by the distance) into w. Returns 0; 1 when p is within
+ * tol of it (w: its barycentric coordinates of p); -1 when it contributes
+ * nothing (zero area, or p in its plane outside it; w unset). */
+int cbi_mvc_triangle(const double *a, const double *b, const double *c, const double p[3],
+                     double tol, double w[3]);
+
+/* A cage as quad mean value coordinates see it (lib/coords/qmvc.c): its
+ * convex quads as bilinear patches, corners in the orientation of its
+ * triangles, and the triangles of its other faces. With no quads, the MVC
+ * context computes every point. */
+typedef struct cbi_qmvc_cage {
+    const double *verts;
+    size_t nv, nq, nt;
+    uint32_t *quads; /* 4 * nq */
+    uint32_t *tris;  /* 3 * nt */
+    cbi_mvc_ctx mvc; /* nq == 0 only */
+} cbi_qmvc_cage;
+
+/* cage's arrays must outlive it. CB_ERR_NOMEM on failure. */
+cb_result cbi_qmvc_cage_init(cbi_qmvc_cage *c, const cb_mesh *cage);
+void cbi_qmvc_cage_free(cbi_qmvc_cage *c);
+/* Normalized weights of x into w (nv); 1 when x is within tol of the cage
+ * (w: the surface interpolation there), else 0. */
+int cbi_qmvc_point(cbi_qmvc_cage *c, const double x[3], double tol, double *w);
+
 typedef struct cbi_green_ctx {
     const double *verts;
     const uint32_t *tris;

@@ -221,6 +221,14 @@ static int face_slow(const double *cverts, const uint32_t *f, const double p[3],
     return r;
 }
 
+int cbi_mvc_triangle(const double *a, const double *b, const double *c, const double p[3],
+                     double tol, double w[3])
+{
+    int r = face_d(a, b, c, p, tol, w);
+    if (r == FACE_THIN) r = face_ld(a, b, c, p, tol, w);
+    return r == FACE_ON ? 1 : r == FACE_OK ? 0 : -1;
+}
+
 /* Accumulates one triangle's result; returns 1 when p is on it (w is then
  * the surface interpolation). */
 static int face_add(int r, const uint32_t *f, const double wt[3], size_t nv, double *w,

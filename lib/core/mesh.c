@@ -255,7 +255,7 @@ double cb_mesh_diagonal(const cb_mesh *m)
 
 static const char *const method_names[] = {
     [CB_METHOD_NONE] = NULL,           [CB_METHOD_MVC] = "mvc",   [CB_METHOD_GREEN] = "green",
-    [CB_METHOD_HARMONIC] = "harmonic", [CB_METHOD_IMVC] = "imvc",
+    [CB_METHOD_HARMONIC] = "harmonic", [CB_METHOD_IMVC] = "imvc", [CB_METHOD_QMVC] = "qmvc",
 };
 
 const char *cb_method_name(cb_method m)

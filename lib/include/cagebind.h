@@ -397,6 +397,7 @@ typedef enum cb_method {
     CB_METHOD_GREEN,
     CB_METHOD_HARMONIC,
     CB_METHOD_IMVC,
+    CB_METHOD_QMVC,
 } cb_method;
 
 const char *cb_method_name(cb_method m);      /* "mvc", "green", ... */
@@ -481,6 +482,20 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
  * interpolation and unnorm is unset). */
 int cb_mvc_point(const double *cverts, size_t nv, const uint32_t *tris, size_t nt,
                  const double p[3], double tol, double *w, double *unnorm, double *dist);
+
+/* Quad mean value coordinates (Thiery, Memari, Boubekeur 2018), fp64 CPU
+ * reference, single thread: out->method = CB_METHOD_QMVC, one column per
+ * cage vertex, rows normalized. The cage's faces as read decide: each convex
+ * quad is the bilinear patch through its corners (its weights the
+ * quad-MVC integral, evaluated by adaptive Gauss-Legendre quadrature on the
+ * patch to about 1e-10 relative, then linear precision restored exactly),
+ * other faces use their triangles as MVC does; a cage of triangles gets
+ * exactly cb_bind_cpu's MVC. Points on the cage get the surface
+ * interpolation (bilinear on a quad), points outside the signed integrals
+ * normalized, as MVC. opt may be NULL (defaults; opt->method is not read).
+ * On error or cancel *out is left zeroed. */
+cb_result cb_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
+                       const cb_bind_options *opt, cb_weights *out, cb_error *err);
 
 /* One point, Green: writes nv phi and nt psi values (raw, no exterior
  * extension). Face normals are outward unit normals of the triangles. */

@@ -62,3 +62,16 @@ cb_result cbi_method_bind_imvc(const cb_mesh *cage, const double *pts, size_t np
     m.cl_precision = o->run->precision;
     return cb_bind_imvc(cage, pts, npts, &m, out, &rep->imvc, err);
 }
+
+cb_result cbi_method_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
+                               const method_options *o, cb_weights *out, cb_bind_reports *rep,
+                               cb_error *err)
+{
+    (void)rep;
+    const cb_run_options *run = o->run;
+    cb_bind_options b = affine_options(o);
+    b.method = CB_METHOD_QMVC;
+    if (run->engine)
+        return cb_bind_cl(run->engine, cage, pts, npts, &b, run->precision, out, err);
+    return cb_bind_qmvc(cage, pts, npts, &b, out, err);
+}

@@ -40,6 +40,7 @@ _Static_assert(sizeof(cb_harmonic_solver) == sizeof(int) &&
 
 static const param_row mvc_params[] = {TOL_REL, SPARSE};
 static const param_row green_params[] = {TOL_REL};
+static const param_row qmvc_params[] = {TOL_REL, SPARSE};
 
 /* Ranges: Joshi et al. 2007 grids; see cb_harmonic_options. */
 static const param_row harmonic_params[] = {
@@ -94,6 +95,8 @@ static const method_entry methods[] = {
            harmonic_params, cbi_method_bind_harmonic, NULL),
     METHOD(CB_METHOD_IMVC, "imvc", "interior-distance MVC (Rustamov et al. 2009)", imvc_params,
            cbi_method_bind_imvc, NULL),
+    METHOD(CB_METHOD_QMVC, "qmvc", "quad mean value coordinates (Thiery et al. 2018)",
+           qmvc_params, cbi_method_bind_qmvc, NULL),
 };
 #define NMETHODS (sizeof methods / sizeof methods[0])
 

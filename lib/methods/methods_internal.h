@@ -58,5 +58,8 @@ cb_result cbi_method_bind_harmonic(const cb_mesh *cage, const double *pts, size_
 cb_result cbi_method_bind_imvc(const cb_mesh *cage, const double *pts, size_t npts,
                                const method_options *o, cb_weights *out, cb_bind_reports *rep,
                                cb_error *err);
+cb_result cbi_method_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
+                               const method_options *o, cb_weights *out, cb_bind_reports *rep,
+                               cb_error *err);
 
 #endif
