@@ -263,7 +263,7 @@ int cmd_bind(int argc, char **argv)
     if (a.npos != 2) return cli_usage_error("bind needs MESH and CAGE");
     cb_method method = cb_method_from_name(method_s);
     if (method == CB_METHOD_NONE)
-        return cli_usage_error("unknown method '%s' (use mvc, green, harmonic or imvc)",
+        return cli_usage_error("unknown method '%s' (use mvc, green, harmonic, imvc or qmvc)",
                                method_s);
     cb_method_params mp;
     rc = cli_method_params(method, &mf, &mp);

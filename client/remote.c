@@ -312,7 +312,7 @@ static int remote_bind(const char *server, int argc, char **argv)
         return cli_usage_error("--engine and --device are chosen by the server in remote mode");
     cb_method meth = cb_method_from_name(method);
     if (meth == CB_METHOD_NONE)
-        return cli_usage_error("unknown method '%s' (use mvc, green, harmonic or imvc)",
+        return cli_usage_error("unknown method '%s' (use mvc, green, harmonic, imvc or qmvc)",
                                method);
     /* The given parameters only: the server fills in the defaults. */
     cb_method_params mp;

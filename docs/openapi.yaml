@@ -700,7 +700,7 @@ components:
       minLength: 1
     Method:
       type: string
-      enum: [mvc, green, harmonic, imvc]
+      enum: [mvc, green, harmonic, imvc, qmvc]
     Precision:
       type: string
       enum: [fp32, fp64]
@@ -748,6 +748,7 @@ components:
         - $ref: "#/components/schemas/BindGreen"
         - $ref: "#/components/schemas/BindHarmonic"
         - $ref: "#/components/schemas/BindImvc"
+        - $ref: "#/components/schemas/BindQmvc"
       discriminator:
         propertyName: method
         mapping:
@@ -755,6 +756,7 @@ components:
           green: "#/components/schemas/BindGreen"
           harmonic: "#/components/schemas/BindHarmonic"
           imvc: "#/components/schemas/BindImvc"
+          qmvc: "#/components/schemas/BindQmvc"
     BindMvc:
       type: object
       required: [mesh, cage, method]
@@ -795,12 +797,27 @@ components:
         method: {const: imvc}
         precision: {$ref: "#/components/schemas/Precision"}
         params: {$ref: "#/components/schemas/ImvcParams"}
+    BindQmvc:
+      type: object
+      required: [mesh, cage, method]
+      additionalProperties: false
+      properties:
+        mesh: {$ref: "#/components/schemas/ContentId"}
+        cage: {$ref: "#/components/schemas/ContentId"}
+        method: {const: qmvc}
+        precision: {$ref: "#/components/schemas/Precision"}
+        params: {$ref: "#/components/schemas/QmvcParams"}
     MvcParams:
       type: object
       additionalProperties: false
       properties:
         tol_rel: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 1.0e-10, description: geometric tolerance relative to the cage's diagonal; in the binding id only when given}
     GreenParams:
+      type: object
+      additionalProperties: false
+      properties:
+        tol_rel: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 1.0e-10, description: geometric tolerance relative to the cage's diagonal; in the binding id only when given}
+    QmvcParams:
       type: object
       additionalProperties: false
       properties:

@@ -857,7 +857,7 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     if (m == CB_METHOD_NONE) {
         cbd_reply_problem(rp, rq, 422, "unknown-method",
                           "field 'method': '%s' is not supported by "
-                          "this server (supported: mvc, green, harmonic, imvc)",
+                          "this server (supported: mvc, green, harmonic, imvc, qmvc)",
                           method);
         goto cleanup;
     }

@@ -896,7 +896,7 @@ static void bindings_list_filters_by_mesh_cage_and_method(void **state)
     resp r = http("GET", "/v1/bindings?method=spline", NULL, 0, NULL, NULL);
     json_t *o = assert_problem(&r, 400, "bad-parameter");
     assert_non_null(strstr(detail_of(o), "method=spline"));
-    assert_non_null(strstr(detail_of(o), "mvc, green, harmonic, imvc"));
+    assert_non_null(strstr(detail_of(o), "mvc, green, harmonic, imvc, qmvc"));
     json_decref(o);
     resp_free(&r);
     r = http("GET", "/v1/bindings?mesh=cube.obj", NULL, 0, NULL, NULL);

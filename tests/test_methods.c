@@ -205,7 +205,7 @@ static void flags_parse_with_the_registry_ranges(void **state)
     assert_int_equal(cb_method_param_set(&p, "--distance", "edges", &err), CB_ERR_UNSUPPORTED);
     assert_string_equal(err.message, "--distance needs --method imvc");
     assert_int_equal(cb_method_param_set(&p, "--tol-rel", "1e-9", &err), CB_ERR_UNSUPPORTED);
-    assert_string_equal(err.message, "--tol-rel needs --method mvc or green");
+    assert_string_equal(err.message, "--tol-rel needs --method mvc, green or qmvc");
     assert_int_equal(cb_method_param_set(&p, "--nope", "1", &err), CB_ERR_UNSUPPORTED);
     /* Flags give the same canonical form as the JSON of the same values. */
     char *c = cb_method_params_json(&p, CB_PARAMS_CANONICAL);
@@ -221,7 +221,7 @@ static void flags_parse_with_the_registry_ranges(void **state)
 
     assert_int_equal(cb_method_params_init(&p, CB_METHOD_GREEN, &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--sparse", "0.1", &err), CB_ERR_UNSUPPORTED);
-    assert_string_equal(err.message, "--sparse needs --method mvc, harmonic or imvc");
+    assert_string_equal(err.message, "--sparse needs --method mvc, harmonic, imvc or qmvc");
     assert_int_equal(cb_method_params_init(&p, CB_METHOD_MVC, &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--sparse", "1.5", &err), CB_ERR_INVALID);
     assert_int_equal(cb_method_param_set(&p, "--sparse", "0", &err), CB_OK);
@@ -350,6 +350,9 @@ static void the_library_refuses_what_the_registry_refuses(void **state)
     memset(&io, 0, sizeof io);
     io.tol_rel = 1;
     assert_int_equal(cb_bind_imvc(&cage, pts, 2, &io, &w, NULL, &err), CB_ERR_INVALID);
+    b.method = CB_METHOD_QMVC;
+    b.tol_rel = 1;
+    assert_int_equal(cb_bind_qmvc(&cage, pts, 2, &b, &w, &err), CB_ERR_INVALID);
     cb_mesh_free(&cage);
 }
 
@@ -380,6 +383,9 @@ static void bind_method_gives_the_weights_of_each_method_s_own_function(void **s
         } else if (ms->method == CB_METHOD_IMVC) {
             cb_imvc_options o = {.correction = CB_IMVC_THESIS};
             r = cb_bind_imvc(&cage, pts, 3, &o, &b, NULL, &err);
+        } else if (ms->method == CB_METHOD_QMVC) {
+            cb_bind_options o = {.method = ms->method, .tol_rel = 1e-9};
+            r = cb_bind_qmvc(&cage, pts, 3, &o, &b, &err);
         } else {
             cb_bind_options o = {.method = ms->method, .tol_rel = 1e-9};
             r = cb_bind_cpu(&cage, pts, 3, &o, &b, &err);
@@ -765,7 +771,7 @@ static void openapi_param_schemas_match_the_registry(void **state)
          "params: {$ref: \"#/components/schemas/ImvcParams\"}"},
         {"- $ref: \"#/components/schemas/BindGreen\"", "- $ref: "
                                                        "\"#/components/schemas/BindMvc\""},
-        {"enum: [mvc, green, harmonic, imvc]", "enum: [mvc, green, harmonic]"},
+        {"enum: [mvc, green, harmonic, imvc, qmvc]", "enum: [mvc, green, harmonic, imvc]"},
         {"propertyName: method", "propertyName: kind"},
         {"correction: {type: string, enum: [exact, thesis, none], default: exact}",
          "correction: {type: string, enum: [exact, thesis, none], default: exact}\n"
@@ -788,10 +794,10 @@ static void binding_ids_hash_geometry_and_the_weights_version(void **state)
     char id[72];
     cb_binding_id(MESH_ID, CAGE_ID, "mvc", "fp64", "{}", id);
     assert_string_equal(id, "sha256:"
-                            "64f653f4b0209cd8d9c6f5730333301fdce282db9412af58bab489fe6fbe7b62");
+                            "460e6fe62af5cef71209e4d8cfc977e03ea49a7f60c6202326d62dccbd451aa1");
     cb_binding_id(MESH_ID, CAGE_ID, "green", "fp32", "{}", id);
     assert_string_equal(id, "sha256:"
-                            "fb6a6eb4df19876e3a146ebe2383bb825ef33049849dbaf7770c268eb47023a5");
+                            "965d9392057102223262040d86a8928da2c93a7396a370108203cf22a0a4f60b");
     char v1[72];
     cb_binding_id_v1(MESH_ID, CAGE_ID, "green", "fp32", "{}", v1);
     assert_string_not_equal(id, v1);

@@ -32,9 +32,9 @@ static void quad_box(cb_mesh *m, const double *bend, const int *start)
                               box[i][2] + (bend ? bend[3 * i + 2] : 0));
     for (int f = 0; f < 6; f++) {
         int s = start ? start[f] : 0;
-        n += (size_t)snprintf(text + n, sizeof text - n, "f %d %d %d %d\n",
-                              quads[f][s % 4] + 1, quads[f][(s + 1) % 4] + 1,
-                              quads[f][(s + 2) % 4] + 1, quads[f][(s + 3) % 4] + 1);
+        n += (size_t)snprintf(text + n, sizeof text - n, "f %d %d %d %d\n", quads[f][s % 4] + 1,
+                              quads[f][(s + 1) % 4] + 1, quads[f][(s + 2) % 4] + 1,
+                              quads[f][(s + 3) % 4] + 1);
     }
     cb_error err;
     if (cb_mesh_read_memory(text, n, CB_FMT_OBJ, "box.obj", NULL, m, &err) != CB_OK)
@@ -129,7 +129,8 @@ static void leaf(const tess *t, double u0, double u1, double v0, double v1)
         for (int j = 0; j < n; j++) {
             double a = u0 + (u1 - u0) * i / n, b = u0 + (u1 - u0) * (i + 1) / n;
             double c = v0 + (v1 - v0) * j / n, d = v0 + (v1 - v0) * (j + 1) / n;
-            const double t1[3][2] = {{a, c}, {b, c}, {b, d}}, t2[3][2] = {{a, c}, {b, d}, {a, d}};
+            const double t1[3][2] = {{a, c}, {b, c}, {b, d}},
+                         t2[3][2] = {{a, c}, {b, d}, {a, d}};
             tri_add(t, t1);
             tri_add(t, t2);
         }
@@ -481,8 +482,8 @@ static void a_reversed_cage_gets_the_same_weights_after_its_orientation_fix(void
     char text[2048];
     size_t n = 0;
     for (size_t i = 0; i < 8; i++)
-        n += (size_t)snprintf(text + n, sizeof text - n, "v %.17g %.17g %.17g\n", a.verts[3 * i],
-                              a.verts[3 * i + 1], a.verts[3 * i + 2]);
+        n += (size_t)snprintf(text + n, sizeof text - n, "v %.17g %.17g %.17g\n",
+                              a.verts[3 * i], a.verts[3 * i + 1], a.verts[3 * i + 2]);
     for (size_t f = 0; f < 6; f++) {
         const uint32_t *c;
         cb_mesh_face(&a, f, &c, NULL);
@@ -490,7 +491,8 @@ static void a_reversed_cage_gets_the_same_weights_after_its_orientation_fix(void
                               c[1] + 1, c[0] + 1);
     }
     cb_error err;
-    assert_int_equal(cb_mesh_read_memory(text, n, CB_FMT_OBJ, "rev.obj", NULL, &b, &err), CB_OK);
+    assert_int_equal(cb_mesh_read_memory(text, n, CB_FMT_OBJ, "rev.obj", NULL, &b, &err),
+                     CB_OK);
     cb_cage_report rep;
     assert_int_equal(cb_cage_check(&b, NULL, &rep, &err), CB_OK);
     assert_true(rep.flipped);

@@ -82,8 +82,8 @@ static const struct {
     double ratio;
     int k;
     const double *x, *w;
-} rules[4] = {{0.25, 4, gl4x, gl4w}, {0.5, 6, gl6x, gl6w}, {0.8, 8, gl8x, gl8w},
-              {1.0, 12, gl12x, gl12w}};
+} rules[4] = {
+    {0.25, 4, gl4x, gl4w}, {0.5, 6, gl6x, gl6w}, {0.8, 8, gl8x, gl8w}, {1.0, 12, gl12x, gl12w}};
 
 static void sub3(const double *a, const double *b, double *r)
 {
@@ -118,8 +118,7 @@ static void cell_rule(const patch *P, int ri, double u0, double u1, double v0, d
 {
     const int k = rules[ri].k;
     const double *gx = rules[ri].x, *gw = rules[ri].w;
-    const double hu = (u1 - u0) / 2, hv = (v1 - v0) / 2, mu = (u0 + u1) / 2,
-                 mv = (v0 + v1) / 2;
+    const double hu = (u1 - u0) / 2, hv = (v1 - v0) / 2, mu = (u0 + u1) / 2, mv = (v0 + v1) / 2;
     double acc[4] = {0, 0, 0, 0};
     for (int j = 0; j < k; j++) {
         const double v = mv + hv * gx[j];
@@ -313,8 +312,8 @@ cb_result cbi_qmvc_cage_init(cbi_qmvc_cage *c, const cb_mesh *cage)
         memcpy(c->tris, cage->tris, 3 * cage->ntris * sizeof *c->tris);
         c->nt = cage->ntris;
     }
-    if (!c->nq && cbi_mvc_ctx_init(&c->mvc, cage->verts, cage->nverts, cage->tris,
-                                   cage->ntris) != CB_OK)
+    if (!c->nq &&
+        cbi_mvc_ctx_init(&c->mvc, cage->verts, cage->nverts, cage->tris, cage->ntris) != CB_OK)
         goto nomem;
     return CB_OK;
 nomem:
@@ -429,7 +428,8 @@ cb_result cb_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
                        cb_mesh_diagonal(cage);
     const size_t nv = cage->nverts, chunk = opt->chunk ? opt->chunk : DEFAULT_CHUNK;
     cb_result rc = cb_weights_alloc(out, CB_METHOD_QMVC, npts, nv, 0);
-    if (rc != CB_OK) return cbi_err(err, rc, "bind: cannot allocate %zu x %zu weights", npts, nv);
+    if (rc != CB_OK)
+        return cbi_err(err, rc, "bind: cannot allocate %zu x %zu weights", npts, nv);
     cbi_qmvc_cage c;
     if (cbi_qmvc_cage_init(&c, cage) != CB_OK) {
         cb_weights_free(out);
@@ -437,7 +437,8 @@ cb_result cb_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
     }
     for (size_t start = 0; start < npts; start += chunk) {
         size_t end = npts - start > chunk ? start + chunk : npts;
-        for (size_t i = start; i < end; i++) cbi_qmvc_point(&c, pts + 3 * i, tol, out->w + i * nv);
+        for (size_t i = start; i < end; i++)
+            cbi_qmvc_point(&c, pts + 3 * i, tol, out->w + i * nv);
         if (opt->progress && opt->progress(opt->progress_user, "qmvc", end, npts)) {
             rc = cbi_err(err, CB_ERR_CANCELED,
                          "bind: canceled by the progress callback after %zu of %zu points", end,
