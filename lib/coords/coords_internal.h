@@ -57,6 +57,9 @@ void cbi_qmvc_cage_free(cbi_qmvc_cage *c);
 /* Normalized weights of x into w (nv); 1 when x is within tol of the cage
  * (w: the surface interpolation there), else 0. */
 int cbi_qmvc_point(cbi_qmvc_cage *c, const double x[3], double tol, double *w);
+/* Unnormalized weights w of x (nv, not on the cage) made final as
+ * cbi_qmvc_point makes its own: normalized, linear precision restored. */
+void cbi_qmvc_finish(const cbi_qmvc_cage *c, const double x[3], double *w);
 
 typedef struct cbi_green_ctx {
     const double *verts;

@@ -344,6 +344,21 @@ static void restore_linear(const double *cverts, size_t nv, const double x[3], d
     }
 }
 
+void cbi_qmvc_finish(const cbi_qmvc_cage *c, const double x[3], double *w)
+{
+    const size_t nv = c->nv;
+    double scale = 0, sum = 0;
+    for (size_t i = 0; i < nv; i++) {
+        const double *v = c->verts + 3 * i;
+        double e[3];
+        sub3(v, x, e);
+        scale = fmax(scale, sqrt(dot3(e, e)));
+        sum += w[i];
+    }
+    for (size_t i = 0; i < nv; i++) w[i] /= sum;
+    restore_linear(c->verts, nv, x, scale, w);
+}
+
 int cbi_qmvc_point(cbi_qmvc_cage *c, const double x[3], double tol, double *w)
 {
     const size_t nv = c->nv;
