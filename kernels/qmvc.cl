@@ -1,14 +1,13 @@
 /* Quad mean value coordinates (Thiery, Memari, Boubekeur 2018) on a device,
  * one point per work-item, as lib/coords/qmvc.c: per quad, the integral over
  * the bilinear patch of B_i ((q - x) . n) / |q - x|^4 by tensor
- * Gauss-Legendre rules, here on a uniform split of the patch into 1, 4, 16
- * or 64 cells, the first where every cell is no larger than 0.8 of its
- * distance (its rule's order, 4, 6 or 8, picked from that ratio as the
- * reference does); triangles by MVC's vector form (Ju et al. 2005). The
- * rows are unnormalized; the host normalizes them and restores linear
- * precision in double. flag[i] = 1 hands a point to the fp64 reference:
- * within tol_d of a vertex, too close to a quad for the 64-cell split, near
- * a triangle's plane (|det| < thin |N| min |e|), or a zero or non-finite sum.
+ * Gauss-Legendre rules on the reference's quadtree (a cell split until it
+ * is no larger than 0.8 of its distance, its rule's order, 4, 6 or 8,
+ * picked from that ratio), at most maxd levels deep; triangles by MVC's vector form (Ju et al.
+ * 2005). The rows are unnormalized; the host normalizes them and restores linear precision in
+ * double. flag[i] = 1 hands a point to the fp64 reference: within tol_d of a vertex, closer to
+ * a quad than maxd levels resolve, near a triangle's plane (|det| < thin |N| min |e|), or a
+ * zero or non-finite sum.
  *
  * Quad data qd[24 q]: p0 (3, centred), a = p1 - p0, b = p3 - p0,
  * c = p0 - p1 + p2 - p3, N0 = a x b, Nu = a x c, Nv = c x b (3 each), then
@@ -92,41 +91,48 @@ inline void cb_qm_rule(const cb_qm_patch *P, int k, __constant REAL *gx, __const
     w[3] += jac * a3;
 }
 
-/* 1 when the patch was integrated into w, 0 when x is too close for it. */
-inline int cb_qm_quad(const cb_qm_patch *P, REAL w[4])
+/* 1 when the patch was integrated into w, 0 when x is too close for it:
+ * the reference's quadtree (a cell split until it is no larger than 0.8 of
+ * its distance), walked with an explicit stack down to maxd levels. */
+#define CB_QM_STACK (3 * 24 + 1)
+inline int cb_qm_quad(const cb_qm_patch *P, uint maxd, REAL w[4])
 {
-    for (int lev = 0; lev < 4; lev++) {
-        const int m = 1 << lev;
-        const REAL h = (REAL)1 / m;
-        int ok = 1;
-        for (int j = 0; j < m && ok; j++)
-            for (int i = 0; i < m && ok; i++) {
-                REAL d, s;
-                cb_qm_ball(P, i * h, (i + 1) * h, j * h, (j + 1) * h, &d, &s);
-                ok = s <= (REAL)0.8 * d;
+    REAL su[CB_QM_STACK], sv[CB_QM_STACK];
+    uint sd[CB_QM_STACK];
+    int top = 0;
+    su[0] = 0, sv[0] = 0, sd[0] = 0;
+    while (top >= 0) {
+        const REAL u0 = su[top], v0 = sv[top];
+        const uint dep = sd[top];
+        top--;
+        const REAL h = (REAL)1 / (REAL)(1u << dep), u1 = u0 + h, v1 = v0 + h;
+        REAL d, s;
+        cb_qm_ball(P, u0, u1, v0, v1, &d, &s);
+        if (s <= (REAL)0.25 * d)
+            cb_qm_rule(P, 4, cb_qm_x4, cb_qm_w4, u0, u1, v0, v1, w);
+        else if (s <= (REAL)0.5 * d)
+            cb_qm_rule(P, 6, cb_qm_x6, cb_qm_w6, u0, u1, v0, v1, w);
+        else if (s <= (REAL)0.8 * d)
+            cb_qm_rule(P, 8, cb_qm_x8, cb_qm_w8, u0, u1, v0, v1, w);
+        else if (dep >= maxd || top + 4 >= CB_QM_STACK)
+            return 0;
+        else {
+            const REAL hh = h / 2;
+            for (int c = 0; c < 4; c++) {
+                top++;
+                su[top] = u0 + (c & 1 ? hh : 0);
+                sv[top] = v0 + (c & 2 ? hh : 0);
+                sd[top] = dep + 1;
             }
-        if (!ok) continue;
-        for (int j = 0; j < m; j++)
-            for (int i = 0; i < m; i++) {
-                const REAL u0 = i * h, u1 = (i + 1) * h, v0 = j * h, v1 = (j + 1) * h;
-                REAL d, s;
-                cb_qm_ball(P, u0, u1, v0, v1, &d, &s);
-                if (s <= (REAL)0.25 * d)
-                    cb_qm_rule(P, 4, cb_qm_x4, cb_qm_w4, u0, u1, v0, v1, w);
-                else if (s <= (REAL)0.5 * d)
-                    cb_qm_rule(P, 6, cb_qm_x6, cb_qm_w6, u0, u1, v0, v1, w);
-                else
-                    cb_qm_rule(P, 8, cb_qm_x8, cb_qm_w8, u0, u1, v0, v1, w);
-            }
-        return 1;
+        }
     }
-    return 0;
+    return 1;
 }
 
 __kernel void cb_qmvc(__global const REAL *cv, uint nv, __global const REAL *qd,
                       __global const uint *qi, uint nq, __global const uint *ti, uint nt,
                       __global const REAL *pts, uint cnt, REAL tol_d, REAL thin,
-                      __global REAL *out, __global int *flag)
+                      __global REAL *out, __global int *flag, uint maxd)
 {
     const size_t i = get_global_id(0);
     if (i >= cnt) return;
@@ -149,7 +155,7 @@ __kernel void cb_qmvc(__global const REAL *cv, uint nv, __global const REAL *qd,
         P.Nu = (cb_qm_r3)(d[15], d[16], d[17]);
         P.Nv = (cb_qm_r3)(d[18], d[19], d[20]);
         REAL w[4] = {0, 0, 0, 0};
-        if (!cb_qm_quad(&P, w)) {
+        if (!cb_qm_quad(&P, maxd, w)) {
             bad = 1;
             break;
         }

@@ -881,6 +881,133 @@ static void imvc_on_the_device_refuses_bad_input_precisely(void **state)
     cb_mesh_free(&cage);
 }
 
+/* A box of quads around [-1, 1]^3 with 4 x 4 quads a side, bent (every
+ * vertex moved off its face's plane by a smooth bump), and one side made of
+ * triangles, so both kinds of face are on the device. */
+static void bent_quad_box(cb_mesh *m, int tri_side)
+{
+    enum { N = 4 };
+    char *text = malloc(1 << 16);
+    assert_non_null(text);
+    size_t len = 0, cap = 1 << 16;
+    /* Vertices on the cube surface on an (N+1)^3 lattice, numbered by a
+     * table; faces per side. */
+    int id[N + 1][N + 1][N + 1];
+    int nv = 0;
+    for (int i = 0; i <= N; i++)
+        for (int j = 0; j <= N; j++)
+            for (int k = 0; k <= N; k++) {
+                id[i][j][k] = -1;
+                if (i && j && k && i < N && j < N && k < N) continue;
+                double x = -1 + 2.0 * i / N, y = -1 + 2.0 * j / N, z = -1 + 2.0 * k / N;
+                double b = 0.06 * sin(3 * x + 1) * cos(2 * y) * sin(2.5 * z + 0.5);
+                id[i][j][k] = ++nv;
+                len += (size_t)snprintf(text + len, cap - len, "v %.17g %.17g %.17g\n",
+                                        x * (1 + b), y * (1 - b), z * (1 + 0.5 * b));
+            }
+    /* Side s: axis a fixed at 0 or N; (u, v) the two others, ordered so that
+     * the quads face outward. */
+    for (int a = 0; a < 3; a++)
+        for (int hi = 0; hi < 2; hi++)
+            for (int u = 0; u < N; u++)
+                for (int v = 0; v < N; v++) {
+                    int c[4][3];
+                    const int du[4] = {0, 1, 1, 0}, dv[4] = {0, 0, 1, 1};
+                    for (int q = 0; q < 4; q++) {
+                        int g[3];
+                        g[a] = hi ? N : 0;
+                        g[(a + 1) % 3] = u + du[q];
+                        g[(a + 2) % 3] = v + dv[q];
+                        memcpy(c[q], g, sizeof g);
+                    }
+                    int o[4] = {0, 1, 2, 3};
+                    if (!hi) o[1] = 3, o[3] = 1;
+                    int f[4];
+                    for (int q = 0; q < 4; q++) f[q] = id[c[o[q]][0]][c[o[q]][1]][c[o[q]][2]];
+                    if (tri_side && a == 0 && hi)
+                        len += (size_t)snprintf(text + len, cap - len,
+                                                "f %d %d %d\nf %d %d %d\n", f[0], f[1], f[2],
+                                                f[0], f[2], f[3]);
+                    else
+                        len += (size_t)snprintf(text + len, cap - len, "f %d %d %d %d\n", f[0],
+                                                f[1], f[2], f[3]);
+                }
+    cb_error err;
+    assert_int_equal(cb_mesh_read_memory(text, len, CB_FMT_OBJ, "box.obj", NULL, m, &err),
+                     CB_OK);
+    free(text);
+    cb_cage_report rep;
+    if (cb_cage_check(m, NULL, &rep, &err) != CB_OK) fail_msg("%s", err.message);
+}
+
+static void qmvc_on_the_device_matches_the_reference_in_both_precisions(void **state)
+{
+    for (int tri_side = 0; tri_side < 2; tri_side++) {
+        cb_mesh cage;
+        bent_quad_box(&cage, tri_side);
+        const size_t n = 1500;
+        double *pts = fx_points_near_cage(&cage, 1000, 500, 0.2, 5);
+        assert_non_null(pts);
+        cb_bind_options o = {.method = CB_METHOD_QMVC};
+        cb_weights ref, d64, d32, s32;
+        cb_error err;
+        assert_int_equal(cb_bind_qmvc(&cage, pts, n, &o, &ref, &err), CB_OK);
+        size_t host0 = engine->host_pts;
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP64, &d64, &err),
+                         CB_OK);
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &d32, &err),
+                         CB_OK);
+        size_t host = engine->host_pts - host0;
+        o.storage = CB_DTYPE_F32;
+        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &s32, &err),
+                         CB_OK);
+        assert_int_equal(d64.method, CB_METHOD_QMVC);
+        assert_int_equal(s32.dtype, CB_DTYPE_F32);
+        double e64 = 0, e32 = 0, es = 0;
+        for (size_t i = 0; i < n * ref.ncols; i++) {
+            e64 = fmax(e64, fabs(d64.w[i] - ref.w[i]));
+            e32 = fmax(e32, fabs(d32.w[i] - ref.w[i]));
+            es = fmax(es, fabs((double)s32.wf[i] - (float)d32.w[i]));
+        }
+        printf("  qmvc %s: fp64 %.3g, fp32 %.3g against the reference; %zu of %zu points "
+               "by the reference\n",
+               tri_side ? "quads and triangles" : "quads", e64, e32, host, 2 * n);
+        assert_true(e64 <= 1e-10);
+        assert_true(e32 <= 1e-5);
+        assert_true(es <= 1e-7);
+        assert_true(host < n); /* most points on the device */
+        cb_weights_free(&ref);
+        cb_weights_free(&d64);
+        cb_weights_free(&d32);
+        cb_weights_free(&s32);
+        free(pts);
+        cb_mesh_free(&cage);
+    }
+}
+
+static void qmvc_on_the_device_of_a_triangle_cage_is_mvc(void **state)
+{
+    cb_mesh cage;
+    assert_int_equal(fx_star_cage(&cage, 1, 7), CB_OK);
+    double *pts = fx_points_near_cage(&cage, 300, 100, 0.2, 3);
+    assert_non_null(pts);
+    cb_bind_options q = {.method = CB_METHOD_QMVC}, m = {.method = CB_METHOD_MVC};
+    cb_weights a, b;
+    cb_error err;
+    assert_int_equal(cb_bind_cl(engine, &cage, pts, 400, &q, CB_PREC_FP32, &a, &err), CB_OK);
+    assert_int_equal(cb_bind_cl(engine, &cage, pts, 400, &m, CB_PREC_FP32, &b, &err), CB_OK);
+    assert_int_equal(a.method, CB_METHOD_QMVC);
+    assert_memory_equal(a.w, b.w, 400 * a.ncols * sizeof *a.w);
+    cb_weights_free(&a);
+    cb_weights_free(&b);
+    double bad[3] = {0, INFINITY, 0};
+    assert_int_equal(cb_bind_cl(engine, &cage, bad, 1, &q, CB_PREC_FP32, &a, &err),
+                     CB_ERR_NONFINITE);
+    assert_null(a.w);
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -905,6 +1032,8 @@ int main(void)
         cmocka_unit_test(imvc_on_the_device_restores_both_identities_at_rest),
         cmocka_unit_test(imvc_on_a_device_without_doubles_stays_within_fp32_bounds),
         cmocka_unit_test(imvc_on_the_device_refuses_bad_input_precisely),
+        cmocka_unit_test(qmvc_on_the_device_matches_the_reference_in_both_precisions),
+        cmocka_unit_test(qmvc_on_the_device_of_a_triangle_cage_is_mvc),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -22,9 +22,9 @@ static void put(void *a, int fp64, size_t i, double x)
         ((float *)a)[i] = (float)x;
 }
 
-cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *pts,
-                           size_t npts, const cb_bind_options *opt, cb_precision prec,
-                           cb_weights *out, cb_error *err)
+cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
+                           const cb_bind_options *opt, cb_precision prec, cb_weights *out,
+                           cb_error *err)
 {
     cb_result rc = CB_OK;
     cbi_qmvc_cage c;
@@ -162,6 +162,11 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
     CB_CL(clSetKernelArg(k, 10, rs, fp64 ? (void *)&targs[1] : (void *)&targsf[1]));
     CB_CL(clSetKernelArg(k, 11, sizeof dout, &dout));
     CB_CL(clSetKernelArg(k, 12, sizeof dflag, &dflag));
+    /* Quadtree depth: a point needs about log2(quad size / distance) levels;
+     * fp32 stops where its cancellation in q - x (size / distance ulps)
+     * would exceed the 1e-5 it is held to. */
+    cl_uint maxd = fp64 ? 20 : 7;
+    CB_CL(clSetKernelArg(k, 13, sizeof maxd, &maxd));
     for (size_t start = 0; start < npts; start += chunk) {
         const size_t cnt = npts - start < chunk ? npts - start : chunk;
         for (size_t i = 0; i < 3 * cnt; i++)
