@@ -13,6 +13,10 @@
  * c = p0 - p1 + p2 - p3, N0 = a x b, Nu = a x c, Nv = c x b (3 each), then
  * 3 unused. qi[4 q]: the corners. ti[3 t]: the triangles' corners. */
 
+__constant REAL cb_qm_x2[2] = {-0.5773502691896258, 0.5773502691896258};
+__constant REAL cb_qm_w2[2] = {1, 1};
+__constant REAL cb_qm_x3[3] = {-0.7745966692414834, 0, 0.7745966692414834};
+__constant REAL cb_qm_w3[3] = {0.5555555555555556, 0.8888888888888888, 0.5555555555555556};
 __constant REAL cb_qm_x4[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563,
                                0.8611363115940526};
 __constant REAL cb_qm_w4[4] = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461,
@@ -108,12 +112,26 @@ inline int cb_qm_quad(const cb_qm_patch *P, uint maxd, REAL w[4])
         const REAL h = (REAL)1 / (REAL)(1u << dep), u1 = u0 + h, v1 = v0 + h;
         REAL d, s;
         cb_qm_ball(P, u0, u1, v0, v1, &d, &s);
+#if !CB_FP64
+        /* fp32 is held to 1e-5, so far cells take shorter rules: the error
+         * of order k at size / distance r is about (r / 4)^2k of the cell's
+         * value, 1e-6 or below for these. */
+        if (s <= (REAL)0.08 * d)
+            cb_qm_rule(P, 2, cb_qm_x2, cb_qm_w2, u0, u1, v0, v1, w);
+        else if (s <= (REAL)0.25 * d)
+            cb_qm_rule(P, 3, cb_qm_x3, cb_qm_w3, u0, u1, v0, v1, w);
+        else if (s <= (REAL)0.5 * d)
+            cb_qm_rule(P, 4, cb_qm_x4, cb_qm_w4, u0, u1, v0, v1, w);
+        else if (s <= (REAL)0.8 * d)
+            cb_qm_rule(P, 6, cb_qm_x6, cb_qm_w6, u0, u1, v0, v1, w);
+#else
         if (s <= (REAL)0.25 * d)
             cb_qm_rule(P, 4, cb_qm_x4, cb_qm_w4, u0, u1, v0, v1, w);
         else if (s <= (REAL)0.5 * d)
             cb_qm_rule(P, 6, cb_qm_x6, cb_qm_w6, u0, u1, v0, v1, w);
         else if (s <= (REAL)0.8 * d)
             cb_qm_rule(P, 8, cb_qm_x8, cb_qm_w8, u0, u1, v0, v1, w);
+#endif
         else if (dep >= maxd || top + 4 >= CB_QM_STACK)
             return 0;
         else {

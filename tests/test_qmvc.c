@@ -13,6 +13,7 @@
 
 #include "coords/coords_internal.h"
 #include "fixtures.h"
+#include "qmvc_tess.h"
 
 /* A box of quads [0,sx]x[0,sy]x[0,sz], outward, with its corners moved by
  * bend (x, y, z per corner, may be NULL) and each quad listed from corner
@@ -84,120 +85,6 @@ static double *random_points(size_t n, double lo, double hi, unsigned long long 
     return p;
 }
 
-/* ------------------------------------------------------------------------ */
-/* The independent evaluation: the bilinear patch tessellated into flat
- * triangles, each integrated in closed form by MVC's triangle integral with
- * the bilinear coordinates of its corners, on a quadtree graded towards the
- * point (a leaf no larger than half its distance), each leaf then cut into
- * 2^k x 2^k cells. The error goes as 4^-k; Romberg's table over k = 2..5
- * (assuming an expansion in h^2, h^4, h^6) removes it. */
-
-typedef struct tess {
-    const double *P[4];
-    const double *x;
-    double *acc; /* 4 unnormalized weights */
-    int k;
-} tess;
-
-static void bil(const tess *t, double u, double v, double q[3])
-{
-    for (int c = 0; c < 3; c++)
-        q[c] = (1 - u) * (1 - v) * t->P[0][c] + u * (1 - v) * t->P[1][c] + u * v * t->P[2][c] +
-               (1 - u) * v * t->P[3][c];
-}
-
-static void tri_add(const tess *t, const double uv[3][2])
-{
-    double V[9], w[3], un[3];
-    for (int k = 0; k < 3; k++) bil(t, uv[k][0], uv[k][1], V + 3 * k);
-    const uint32_t tri[3] = {0, 1, 2};
-    int on = cb_mvc_point(V, 3, tri, 1, t->x, 0, w, un, NULL);
-    assert_int_equal(on, 0);
-    for (int k = 0; k < 3; k++) {
-        double u = uv[k][0], v = uv[k][1];
-        t->acc[0] += un[k] * (1 - u) * (1 - v);
-        t->acc[1] += un[k] * u * (1 - v);
-        t->acc[2] += un[k] * u * v;
-        t->acc[3] += un[k] * (1 - u) * v;
-    }
-}
-
-static void leaf(const tess *t, double u0, double u1, double v0, double v1)
-{
-    int n = 1 << t->k;
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) {
-            double a = u0 + (u1 - u0) * i / n, b = u0 + (u1 - u0) * (i + 1) / n;
-            double c = v0 + (v1 - v0) * j / n, d = v0 + (v1 - v0) * (j + 1) / n;
-            const double t1[3][2] = {{a, c}, {b, c}, {b, d}},
-                         t2[3][2] = {{a, c}, {b, d}, {a, d}};
-            tri_add(t, t1);
-            tri_add(t, t2);
-        }
-}
-
-static void graded(const tess *t, double u0, double u1, double v0, double v1, int depth)
-{
-    double q[4][3], m[3], R = 0;
-    bil(t, u0, v0, q[0]);
-    bil(t, u1, v0, q[1]);
-    bil(t, u1, v1, q[2]);
-    bil(t, u0, v1, q[3]);
-    bil(t, (u0 + u1) / 2, (v0 + v1) / 2, m);
-    for (int k = 0; k < 4; k++) {
-        double d = 0;
-        for (int c = 0; c < 3; c++) d += (q[k][c] - m[c]) * (q[k][c] - m[c]);
-        R = fmax(R, sqrt(d));
-    }
-    double dm = 0;
-    for (int c = 0; c < 3; c++) dm += (m[c] - t->x[c]) * (m[c] - t->x[c]);
-    if (depth < 30 && 2 * R > 0.5 * (sqrt(dm) - R)) {
-        double um = (u0 + u1) / 2, vm = (v0 + v1) / 2;
-        graded(t, u0, um, v0, vm, depth + 1);
-        graded(t, um, u1, v0, vm, depth + 1);
-        graded(t, um, u1, vm, v1, depth + 1);
-        graded(t, u0, um, vm, v1, depth + 1);
-        return;
-    }
-    leaf(t, u0, u1, v0, v1);
-}
-
-/* Normalized weights of x by the tessellations (every face of m a quad);
- * *spread gets the last Romberg correction, an error estimate. */
-static void tessellated(const cb_mesh *m, const double x[3], double *w, double *spread)
-{
-    enum { K0 = 2, NK = 4 };
-    const size_t nv = m->nverts;
-    double *T[NK];
-    for (int l = 0; l < NK; l++) {
-        T[l] = calloc(nv, sizeof *T[l]);
-        assert_non_null(T[l]);
-        for (size_t f = 0; f < cb_mesh_face_count(m); f++) {
-            const uint32_t *c;
-            assert_int_equal(cb_mesh_face(m, f, &c, NULL), 4);
-            double acc[4] = {0, 0, 0, 0};
-            tess t = {{NULL}, x, acc, K0 + l};
-            for (int k = 0; k < 4; k++) t.P[k] = m->verts + 3 * (size_t)c[k];
-            graded(&t, 0, 1, 0, 1, 0);
-            for (int k = 0; k < 4; k++) T[l][c[k]] += acc[k];
-        }
-    }
-    /* Romberg: column j removes h^(2j). */
-    for (int j = 1; j < NK; j++) {
-        double f = pow(4, j);
-        for (int l = NK - 1; l >= j; l--)
-            for (size_t i = 0; i < nv; i++) T[l][i] = (f * T[l][i] - T[l - 1][i]) / (f - 1);
-    }
-    double s = 0, s1 = 0;
-    for (size_t i = 0; i < nv; i++) s += T[NK - 1][i], s1 += T[NK - 2][i];
-    *spread = 0;
-    for (size_t i = 0; i < nv; i++) {
-        w[i] = T[NK - 1][i] / s;
-        *spread = fmax(*spread, fabs(w[i] - T[NK - 2][i] / s1));
-    }
-    for (int l = 0; l < NK; l++) free(T[l]);
-}
-
 /* A point of the bent box at distance about h * diag from its surface:
  * inside, along the inward normal of a random spot of a random face. */
 static void near_surface(const cb_mesh *m, fx_rng *r, double h, double x[3])
@@ -242,7 +129,7 @@ static void weights_are_the_quad_mvc_integral(void **state)
             qmvc(&m, x, 1, &W);
             memcpy(w, W.w, sizeof w);
             cb_weights_free(&W);
-            tessellated(&m, x, t, &spread);
+            assert_int_equal(fx_qmvc_tessellated(&m, x, t, &spread), CB_OK);
             for (int i = 0; i < 8; i++) worst = fmax(worst, fabs(w[i] - t[i]));
             worst_spread = fmax(worst_spread, spread);
         }
