@@ -131,7 +131,8 @@ int main(int argc, char **argv)
     if (e) {
         cb_weights tmp;
         for (int p = 0; p < 2; p++) {
-            CHECK(cb_bind_cl(e, &cage, pts, 64, &q, p ? CB_PREC_FP32 : CB_PREC_FP64, &tmp, &err));
+            CHECK(
+                cb_bind_cl(e, &cage, pts, 64, &q, p ? CB_PREC_FP32 : CB_PREC_FP64, &tmp, &err));
             cb_weights_free(&tmp);
         }
     }
@@ -233,7 +234,8 @@ int main(int argc, char **argv)
     double dmax = 0, dmean = 0, diag = cb_mesh_diagonal(&model);
     for (size_t p = 0; p < np; p++) {
         double d = 0;
-        for (int c = 0; c < 3; c++) d += (pq[3 * p + c] - pm[3 * p + c]) * (pq[3 * p + c] - pm[3 * p + c]);
+        for (int c = 0; c < 3; c++)
+            d += (pq[3 * p + c] - pm[3 * p + c]) * (pq[3 * p + c] - pm[3 * p + c]);
         d = sqrt(d);
         dmax = fmax(dmax, d);
         dmean += d;

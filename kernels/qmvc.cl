@@ -1,5 +1,5 @@
 /* Quad mean value coordinates (Thiery, Memari, Boubekeur 2018) on a device,
- * one point per work-item, as lib/coords/qmvc.c: per quad, the integral over
+ * VW points per work-item, as lib/coords/qmvc.c: per quad, the integral over
  * the bilinear patch of B_i ((q - x) . n) / |q - x|^4 by tensor
  * Gauss-Legendre rules on the reference's quadtree (a cell split until it
  * is no larger than 0.8 of its distance, its rule's order, 4, 6 or 8,
@@ -10,8 +10,14 @@
  * zero or non-finite sum.
  *
  * Quad data qd[24 q]: p0 (3, centred), a = p1 - p0, b = p3 - p0,
- * c = p0 - p1 + p2 - p3, N0 = a x b, Nu = a x c, Nv = c x b (3 each), then
- * 3 unused. qi[4 q]: the corners. ti[3 t]: the triangles' corners. */
+ * c = p0 - p1 + p2 - p3, N0 = a x b, Nu = a x c, Nv = c x b (3 each), the
+ * radius about q(1/2, 1/2), 2 unused. qi[4 q]: the corners. ti[3 t]: the
+ * triangles' corners.
+ *
+ * Speed: a quad far from all VW points of a work-item (the common case) is
+ * one explicit-vector rule over the patch for all of them (PoCL does not
+ * vectorize across work-items through the quadtree's loop); the others go
+ * lane by lane. */
 
 __constant REAL cb_qm_x2[2] = {-0.5773502691896258, 0.5773502691896258};
 __constant REAL cb_qm_w2[2] = {1, 1};
@@ -147,67 +153,163 @@ inline int cb_qm_quad(const cb_qm_patch *P, uint maxd, REAL w[4])
     return 1;
 }
 
-__kernel void cb_qmvc(__global const REAL *cv, uint nv, __global const REAL *qd,
-                      __global const uint *qi, uint nq, __global const uint *ti, uint nt,
-                      __global const REAL *pts, uint cnt, REAL tol_d, REAL thin,
-                      __global REAL *out, __global int *flag, uint maxd)
+/* One quad at a far point vector: the tensor rule of order k over the whole
+ * patch, every lane at once (the common case: a quad far from all VW
+ * points). */
+inline void cb_qm_rule_v(__global const REAL *d, REALV ex, REALV ey, REALV ez, int k,
+                         __constant REAL *gx, __constant REAL *gw, REALV w[4])
 {
-    const size_t i = get_global_id(0);
-    if (i >= cnt) return;
-    const cb_qm_r3 x = (cb_qm_r3)(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
-    __global REAL *row = out + i * (size_t)nv;
-    int bad = 0;
+    REALV a0 = 0, a1 = 0, a2 = 0, a3 = 0;
+    for (int j = 0; j < k; j++) {
+        const REAL v = (REAL)0.5 + (REAL)0.5 * gx[j];
+        const REAL cxv = d[3] + v * d[9], cyv = d[4] + v * d[10], czv = d[5] + v * d[11];
+        const REAL nxv = d[12] + v * d[18], nyv = d[13] + v * d[19], nzv = d[14] + v * d[20];
+        const REALV bx = ex + v * d[6], by = ey + v * d[7], bz = ez + v * d[8];
+        REALV s0 = 0, s1 = 0;
+        for (int i = 0; i < k; i++) {
+            const REAL u = (REAL)0.5 + (REAL)0.5 * gx[i];
+            const REALV rx = bx + u * cxv, ry = by + u * cyv, rz = bz + u * czv;
+            const REAL nx = nxv + u * d[15], ny = nyv + u * d[16], nz = nzv + u * d[17];
+            const REALV r2 = rx * rx + ry * ry + rz * rz;
+            const REALV f = gw[i] * (rx * nx + ry * ny + rz * nz) / (r2 * r2);
+            s0 += f * (1 - u);
+            s1 += f * u;
+        }
+        a0 += gw[j] * (1 - v) * s0;
+        a1 += gw[j] * (1 - v) * s1;
+        a2 += gw[j] * v * s1;
+        a3 += gw[j] * v * s0;
+    }
+    w[0] = (REAL)0.25 * a0, w[1] = (REAL)0.25 * a1, w[2] = (REAL)0.25 * a2,
+    w[3] = (REAL)0.25 * a3;
+}
+
+/* VW points per work-item: quads far from every lane by the vector rule
+ * (rules and ratios as cb_qm_quad's root cell), the rest lane by lane as
+ * cb_qmvc does. acc[(g nv + v) VW + l]: the unnormalized weight of vertex v
+ * at point g VW + l. qd[21]: the patch's radius about its centre, qd[22..]
+ * unused; px, py, pz padded to whole vectors. */
+__kernel void cb_qmvc_v(__global const REAL *cv, uint nv, __global const REAL *qd,
+                        __global const uint *qi, uint nq, __global const uint *ti, uint nt,
+                        __global const REAL *px, __global const REAL *py,
+                        __global const REAL *pz, uint cnt, REAL tol_d, REAL thin,
+                        __global REAL *acc, __global int *flag, uint maxd)
+{
+    const size_t g = get_global_id(0);
+    if (g * VW >= cnt) return;
+    const REALV x = VLOADV(g, px), y = VLOADV(g, py), z = VLOADV(g, pz);
+    __global REAL *ab = acc + g * (size_t)nv * VW;
+    __private REAL xs[VW], ys[VW], zs[VW];
+    VSTOREV(x, 0, xs);
+    VSTOREV(y, 0, ys);
+    VSTOREV(z, 0, zs);
+    int bad[VW];
+    for (int l = 0; l < VW; l++) bad[l] = 0;
+    MASKV near = (MASKV)0;
     for (uint v = 0; v < nv; v++) {
-        const cb_qm_r3 e = (cb_qm_r3)(cv[3 * v], cv[3 * v + 1], cv[3 * v + 2]) - x;
-        bad |= dot(e, e) <= tol_d * tol_d;
-        row[v] = 0;
+        const REALV dx = cv[3 * v] - x, dy = cv[3 * v + 1] - y, dz = cv[3 * v + 2] - z;
+        near |= dx * dx + dy * dy + dz * dz <= tol_d * tol_d;
+        VSTOREV((REALV)0, v, ab);
     }
-    for (uint q = 0; q < nq && !bad; q++) {
+    {
+        __private int nl[VW];
+#if CB_FP64
+        __private long nb[VW];
+#else
+        __private int nb[VW];
+#endif
+        VSTOREV(near, 0, nb);
+        for (int l = 0; l < VW; l++) nl[l] = nb[l] != 0;
+        for (int l = 0; l < VW; l++) bad[l] = nl[l];
+    }
+    for (uint q = 0; q < nq; q++) {
         __global const REAL *d = qd + 24 * (size_t)q;
-        cb_qm_patch P;
-        P.e0 = (cb_qm_r3)(d[0], d[1], d[2]) - x;
-        P.a = (cb_qm_r3)(d[3], d[4], d[5]);
-        P.b = (cb_qm_r3)(d[6], d[7], d[8]);
-        P.c = (cb_qm_r3)(d[9], d[10], d[11]);
-        P.N0 = (cb_qm_r3)(d[12], d[13], d[14]);
-        P.Nu = (cb_qm_r3)(d[15], d[16], d[17]);
-        P.Nv = (cb_qm_r3)(d[18], d[19], d[20]);
-        REAL w[4] = {0, 0, 0, 0};
-        if (!cb_qm_quad(&P, maxd, w)) {
-            bad = 1;
-            break;
+        const REAL R = d[21];
+        const REAL mx = d[0] + d[3] / 2 + d[6] / 2 + d[9] / 4;
+        const REAL my = d[1] + d[4] / 2 + d[7] / 2 + d[10] / 4;
+        const REAL mz = d[2] + d[5] / 2 + d[8] / 2 + d[11] / 4;
+        const REALV ox = mx - x, oy = my - y, oz = mz - z;
+        const REALV dist = sqrt(ox * ox + oy * oy + oz * oz) - R;
+        const REAL sz = 2 * R;
+        const REALV ex = d[0] - x, ey = d[1] - y, ez = d[2] - z;
+        REALV w[4];
+        int done = 1;
+#if CB_FP64
+        if (all(sz <= (REAL)0.25 * dist))
+            cb_qm_rule_v(d, ex, ey, ez, 4, cb_qm_x4, cb_qm_w4, w);
+        else if (all(sz <= (REAL)0.5 * dist))
+            cb_qm_rule_v(d, ex, ey, ez, 6, cb_qm_x6, cb_qm_w6, w);
+        else
+            done = 0;
+#else
+        if (all(sz <= (REAL)0.08 * dist))
+            cb_qm_rule_v(d, ex, ey, ez, 2, cb_qm_x2, cb_qm_w2, w);
+        else if (all(sz <= (REAL)0.25 * dist))
+            cb_qm_rule_v(d, ex, ey, ez, 3, cb_qm_x3, cb_qm_w3, w);
+        else if (all(sz <= (REAL)0.5 * dist))
+            cb_qm_rule_v(d, ex, ey, ez, 4, cb_qm_x4, cb_qm_w4, w);
+        else
+            done = 0;
+#endif
+        if (done) {
+            for (int k = 0; k < 4; k++) {
+                const uint v = qi[4 * q + k];
+                VSTOREV(VLOADV(v, ab) + w[k], v, ab);
+            }
+            continue;
         }
-        for (int k = 0; k < 4; k++) row[qi[4 * q + k]] += w[k];
+        for (int l = 0; l < VW; l++) {
+            if (bad[l] || g * VW + l >= cnt) continue;
+            const cb_qm_r3 xl = (cb_qm_r3)(xs[l], ys[l], zs[l]);
+            cb_qm_patch P;
+            P.e0 = (cb_qm_r3)(d[0], d[1], d[2]) - xl;
+            P.a = (cb_qm_r3)(d[3], d[4], d[5]);
+            P.b = (cb_qm_r3)(d[6], d[7], d[8]);
+            P.c = (cb_qm_r3)(d[9], d[10], d[11]);
+            P.N0 = (cb_qm_r3)(d[12], d[13], d[14]);
+            P.Nu = (cb_qm_r3)(d[15], d[16], d[17]);
+            P.Nv = (cb_qm_r3)(d[18], d[19], d[20]);
+            REAL wl[4] = {0, 0, 0, 0};
+            if (!cb_qm_quad(&P, maxd, wl)) {
+                bad[l] = 1;
+                continue;
+            }
+            for (int k = 0; k < 4; k++) ab[(size_t)qi[4 * q + k] * VW + l] += wl[k];
+        }
     }
-    for (uint t = 0; t < nt && !bad; t++) {
-        uint iv[3] = {ti[3 * t], ti[3 * t + 1], ti[3 * t + 2]};
-        cb_qm_r3 e[3], u[3];
-        REAL dmin = INFINITY;
-        for (int k = 0; k < 3; k++) {
-            e[k] = (cb_qm_r3)(cv[3 * iv[k]], cv[3 * iv[k] + 1], cv[3 * iv[k] + 2]) - x;
-            REAL l = length(e[k]);
-            dmin = fmin(dmin, l);
-            u[k] = e[k] / l;
+    for (int l = 0; l < VW; l++) {
+        if (g * VW + l >= cnt) break;
+        const cb_qm_r3 xl = (cb_qm_r3)(xs[l], ys[l], zs[l]);
+        for (uint t = 0; t < nt && !bad[l]; t++) {
+            uint iv[3] = {ti[3 * t], ti[3 * t + 1], ti[3 * t + 2]};
+            cb_qm_r3 e[3], u[3];
+            REAL dmin = INFINITY;
+            for (int k = 0; k < 3; k++) {
+                e[k] = (cb_qm_r3)(cv[3 * iv[k]], cv[3 * iv[k] + 1], cv[3 * iv[k] + 2]) - xl;
+                REAL len = length(e[k]);
+                dmin = fmin(dmin, len);
+                u[k] = e[k] / len;
+            }
+            const cb_qm_r3 N = cross(e[1] - e[0], e[2] - e[0]);
+            const REAL det = dot(N, e[0]), nl2 = length(N);
+            if (!(nl2 > 0)) continue;
+            if (fabs(det) < thin * nl2 * dmin) {
+                bad[l] = 1;
+                break;
+            }
+            cb_qm_r3 X[3], m = (cb_qm_r3)(0, 0, 0);
+            for (int k = 0; k < 3; k++) {
+                const int a = (k + 1) % 3, b = (k + 2) % 3;
+                X[k] = cross(e[a], e[b] - e[a]);
+                const REAL hl = length(u[a] - u[b]) / 2;
+                const REAL theta = 2 * asin(fmin(hl, (REAL)1));
+                const REAL xl2 = length(X[k]);
+                if (xl2 > 0) m += theta * X[k] / xl2;
+            }
+            for (int k = 0; k < 3; k++) ab[(size_t)iv[k] * VW + l] += dot(m, X[k]) / (2 * det);
         }
-        const cb_qm_r3 N = cross(e[1] - e[0], e[2] - e[0]);
-        const REAL det = dot(N, e[0]), nl = length(N);
-        if (!(nl > 0)) continue;
-        if (fabs(det) < thin * nl * dmin) {
-            bad = 1;
-            break;
-        }
-        cb_qm_r3 X[3], m = (cb_qm_r3)(0, 0, 0);
-        for (int k = 0; k < 3; k++) {
-            const int a = (k + 1) % 3, b = (k + 2) % 3;
-            X[k] = cross(e[a], e[b] - e[a]);
-            const REAL hl = length(u[a] - u[b]) / 2;
-            const REAL theta = 2 * asin(fmin(hl, (REAL)1));
-            const REAL xl = length(X[k]);
-            if (xl > 0) m += theta * X[k] / xl;
-        }
-        for (int k = 0; k < 3; k++) row[iv[k]] += dot(m, X[k]) / (2 * det);
+        ACCT s = 0;
+        for (uint v = 0; v < nv && !bad[l]; v++) s += (ACCT)ab[(size_t)v * VW + l];
+        flag[g * VW + l] = bad[l] || !(s != 0) || !isfinite(s);
     }
-    ACCT s = 0;
-    for (uint v = 0; v < nv && !bad; v++) s += (ACCT)row[v];
-    flag[i] = bad || !(s != 0) || !isfinite(s);
 }

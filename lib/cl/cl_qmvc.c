@@ -4,7 +4,8 @@
  * (cbi_qmvc_finish), and every point the kernel flags (near a vertex, too
  * close to a quad for its largest split, near a triangle's plane) is
  * computed by the fp64 reference, lib/coords/qmvc.c. A cage without quads
- * is MVC's bind. Chunks run one after the other. */
+ * is MVC's bind. Chunks run one after the other; points go to the kernel
+ * as x, y and z rows padded to whole vectors. */
 #include "cl/cl_internal.h"
 #include "coords/coords_internal.h"
 
@@ -30,12 +31,12 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
     cbi_qmvc_cage c;
     memset(&c, 0, sizeof c);
     memset(out, 0, sizeof *out);
-    void *hcv = NULL, *hqd = NULL, *hpts = NULL, *hout = NULL;
+    void *hcv = NULL, *hqd = NULL, *hpts = NULL, *hout = NULL; /* hpts: x, y, z rows */
     cl_uint *hqi = NULL, *hti = NULL;
     cl_int *hflag = NULL;
     double *row = NULL;
-    cl_mem dcv = NULL, dqd = NULL, dqi = NULL, dti = NULL, dpts = NULL, dout = NULL,
-           dflag = NULL;
+    cl_mem dcv = NULL, dqd = NULL, dqi = NULL, dti = NULL, dpx = NULL, dpy = NULL, dpz = NULL,
+           dout = NULL, dflag = NULL;
     cl_kernel k = NULL;
     cl_int st;
     if (!e || !cage || !opt || (npts && !pts))
@@ -90,10 +91,11 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
     const double tol_d = fmax(tol, (fp64 ? 1e-8 : 1e-5) * diag);
     const double thin = fp64 ? 1e-3 : 1e-2;
 
+    const size_t vw = cp->vw, gran = vw * LOCAL_SIZE;
     size_t chunk = CHUNK_BYTES / (nv * rs);
     if (chunk > 65536) chunk = 65536;
-    if (chunk < LOCAL_SIZE) chunk = LOCAL_SIZE;
-    if (npts && chunk > npts) chunk = (npts + LOCAL_SIZE - 1) / LOCAL_SIZE * LOCAL_SIZE;
+    if (npts && chunk > npts) chunk = npts;
+    chunk = (chunk + gran - 1) / gran * gran;
     hcv = cbi_alloc_array(3 * nv, rs);
     hqd = cbi_alloc_array(24 * c.nq, rs);
     hqi = cbi_alloc_array(4 * c.nq, sizeof *hqi);
@@ -126,6 +128,16 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
             r[1] = x[2] * y[0] - x[0] * y[2];
             r[2] = x[0] * y[1] - x[1] * y[0];
         }
+        double R2 = 0;
+        for (int k2 = 0; k2 < 4; k2++) {
+            double r2 = 0;
+            for (int j = 0; j < 3; j++) {
+                double mj = p[0][j] + a[j] / 2 + b[j] / 2 + cc[j] / 4;
+                r2 += (p[k2][j] - mj) * (p[k2][j] - mj);
+            }
+            R2 = fmax(R2, r2);
+        }
+        d[21] = sqrt(R2);
         for (int j = 0; j < 24; j++) put(hqd, fp64, 24 * q + j, d[j]);
         for (int j = 0; j < 4; j++) hqi[4 * q + j] = qq[j];
     }
@@ -139,13 +151,17 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
     CB_CL_ST(st, "clCreateBuffer");
     dti = clCreateBuffer(e->ctx, ro, 3 * (c.nt ? c.nt : 1) * sizeof *hti, hti, &st);
     CB_CL_ST(st, "clCreateBuffer");
-    dpts = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, 3 * chunk * rs, NULL, &st);
+    dpx = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, chunk * rs, NULL, &st);
+    CB_CL_ST(st, "clCreateBuffer");
+    dpy = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, chunk * rs, NULL, &st);
+    CB_CL_ST(st, "clCreateBuffer");
+    dpz = clCreateBuffer(e->ctx, CL_MEM_READ_ONLY, chunk * rs, NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
     dout = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY, chunk * nv * rs, NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
     dflag = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY, chunk * sizeof *hflag, NULL, &st);
     CB_CL_ST(st, "clCreateBuffer");
-    k = clCreateKernel(cp->prog, "cb_qmvc", &st);
+    k = clCreateKernel(cp->prog, "cb_qmvc_v", &st);
     CB_CL_ST(st, "clCreateKernel");
     cl_uint unv = (cl_uint)nv, unq = (cl_uint)c.nq, unt = (cl_uint)c.nt;
     double targs[2] = {tol_d, thin};
@@ -157,28 +173,35 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
     CB_CL(clSetKernelArg(k, 4, sizeof unq, &unq));
     CB_CL(clSetKernelArg(k, 5, sizeof dti, &dti));
     CB_CL(clSetKernelArg(k, 6, sizeof unt, &unt));
-    CB_CL(clSetKernelArg(k, 7, sizeof dpts, &dpts));
-    CB_CL(clSetKernelArg(k, 9, rs, fp64 ? (void *)&targs[0] : (void *)&targsf[0]));
-    CB_CL(clSetKernelArg(k, 10, rs, fp64 ? (void *)&targs[1] : (void *)&targsf[1]));
-    CB_CL(clSetKernelArg(k, 11, sizeof dout, &dout));
-    CB_CL(clSetKernelArg(k, 12, sizeof dflag, &dflag));
+    CB_CL(clSetKernelArg(k, 7, sizeof dpx, &dpx));
+    CB_CL(clSetKernelArg(k, 8, sizeof dpy, &dpy));
+    CB_CL(clSetKernelArg(k, 9, sizeof dpz, &dpz));
+    CB_CL(clSetKernelArg(k, 11, rs, fp64 ? (void *)&targs[0] : (void *)&targsf[0]));
+    CB_CL(clSetKernelArg(k, 12, rs, fp64 ? (void *)&targs[1] : (void *)&targsf[1]));
+    CB_CL(clSetKernelArg(k, 13, sizeof dout, &dout));
+    CB_CL(clSetKernelArg(k, 14, sizeof dflag, &dflag));
     /* Quadtree depth: a point needs about log2(quad size / distance) levels;
      * fp32 stops where its cancellation in q - x (size / distance ulps)
      * would exceed the 1e-5 it is held to. */
     cl_uint maxd = fp64 ? 20 : 7;
-    CB_CL(clSetKernelArg(k, 13, sizeof maxd, &maxd));
+    CB_CL(clSetKernelArg(k, 15, sizeof maxd, &maxd));
     for (size_t start = 0; start < npts; start += chunk) {
         const size_t cnt = npts - start < chunk ? npts - start : chunk;
-        for (size_t i = 0; i < 3 * cnt; i++)
-            put(hpts, fp64, i, pts[3 * start + i] - ctr[i % 3]);
+        const size_t padded = (cnt + gran - 1) / gran * gran;
+        for (size_t i = 0; i < padded; i++) {
+            const double *x = pts + 3 * (start + (i < cnt ? i : cnt - 1));
+            for (int c2 = 0; c2 < 3; c2++) put(hpts, fp64, c2 * chunk + i, x[c2] - ctr[c2]);
+        }
         cl_uint ucnt = (cl_uint)cnt;
-        CB_CL(clSetKernelArg(k, 8, sizeof ucnt, &ucnt));
-        CB_CL(clEnqueueWriteBuffer(e->queue, dpts, CL_FALSE, 0, 3 * cnt * rs, hpts, 0, NULL,
-                                   NULL));
-        size_t lsz = LOCAL_SIZE, gsz = (cnt + LOCAL_SIZE - 1) / LOCAL_SIZE * LOCAL_SIZE;
+        CB_CL(clSetKernelArg(k, 10, sizeof ucnt, &ucnt));
+        cl_mem dp[3] = {dpx, dpy, dpz};
+        for (int c2 = 0; c2 < 3; c2++)
+            CB_CL(clEnqueueWriteBuffer(e->queue, dp[c2], CL_FALSE, 0, padded * rs,
+                                       (char *)hpts + c2 * chunk * rs, 0, NULL, NULL));
+        size_t lsz = LOCAL_SIZE, gsz = padded / vw;
         double t0 = cbi_cl_now();
         CB_CL(clEnqueueNDRangeKernel(e->queue, k, 1, NULL, &gsz, &lsz, 0, NULL, NULL));
-        CB_CL(clEnqueueReadBuffer(e->queue, dout, CL_FALSE, 0, cnt * nv * rs, hout, 0, NULL,
+        CB_CL(clEnqueueReadBuffer(e->queue, dout, CL_FALSE, 0, padded * nv * rs, hout, 0, NULL,
                                   NULL));
         CB_CL(clEnqueueReadBuffer(e->queue, dflag, CL_TRUE, 0, cnt * sizeof *hflag, hflag, 0,
                                   NULL, NULL));
@@ -189,9 +212,10 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
                 e->host_pts++;
                 cbi_qmvc_point(&c, x, tol, row);
             } else {
+                const size_t base = (i / vw) * nv * vw + i % vw;
                 for (size_t j = 0; j < nv; j++)
-                    row[j] = fp64 ? ((double *)hout)[i * nv + j]
-                                  : (double)((float *)hout)[i * nv + j];
+                    row[j] = fp64 ? ((double *)hout)[base + j * vw]
+                                  : (double)((float *)hout)[base + j * vw];
                 cbi_qmvc_finish(&c, x, row);
             }
             if (f32)
@@ -208,8 +232,8 @@ cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *p
     }
 cleanup:
     if (k) clReleaseKernel(k);
-    cl_mem bufs[7] = {dcv, dqd, dqi, dti, dpts, dout, dflag};
-    for (int i = 0; i < 7; i++)
+    cl_mem bufs[9] = {dcv, dqd, dqi, dti, dpx, dpy, dpz, dout, dflag};
+    for (int i = 0; i < 9; i++)
         if (bufs[i]) clReleaseMemObject(bufs[i]);
     free(hcv);
     free(hqd);

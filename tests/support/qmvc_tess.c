@@ -17,7 +17,7 @@ typedef struct tess {
     const double *x;
     double *acc; /* 4 unnormalized weights */
     int k;
-    int on;      /* x was on a sub-triangle */
+    int on; /* x was on a sub-triangle */
 } tess;
 
 static void bil(const tess *t, double u, double v, double q[3])
@@ -133,4 +133,3 @@ cb_result fx_qmvc_tessellated(const cb_mesh *m, const double x[3], double *w, do
     for (int l = 0; l < NK; l++) free(T[l]);
     return CB_OK;
 }
-
