@@ -131,8 +131,8 @@ int main(int argc, char **argv)
     if (e) {
         cb_weights tmp;
         for (int p = 0; p < 2; p++) {
-            CHECK(
-                cb_bind_cl(e, &cage, pts, 64, &q, p ? CB_PREC_FP32 : CB_PREC_FP64, &tmp, &err));
+            CHECK(cbi_cl_bind_qmvc(e, &cage, pts, 64, &q, p ? CB_PREC_FP32 : CB_PREC_FP64, &tmp,
+                                   &err));
             cb_weights_free(&tmp);
         }
     }
@@ -156,7 +156,9 @@ int main(int argc, char **argv)
         size_t h0 = e ? e->host_pts : 0;
         double t0 = now_s();
         if (plan[i].cl)
-            CHECK(cb_bind_cl(e, &cage, pts, np, plan[i].o, plan[i].p, &r->w, &err));
+            CHECK(plan[i].o->method == CB_METHOD_QMVC
+                      ? cbi_cl_bind_qmvc(e, &cage, pts, np, plan[i].o, plan[i].p, &r->w, &err)
+                      : cb_bind_cl(e, &cage, pts, np, plan[i].o, plan[i].p, &r->w, &err));
         else if (plan[i].o->method == CB_METHOD_QMVC)
             CHECK(cb_bind_qmvc(&cage, pts, np, plan[i].o, &r->w, &err));
         else

@@ -60,7 +60,10 @@ void cli_progress_end(void)
 
 const cb_read_options *cli_read_model(void)
 {
-    static const cb_read_options o = {.skip = CB_READ_SKIP_FACES | CB_READ_SKIP_ATTRIBUTES};
+    /* Fanned quads: a model and its deformed copy get the same triangles
+     * (what measure and report compare). */
+    static const cb_read_options o = {.skip = CB_READ_SKIP_FACES | CB_READ_SKIP_ATTRIBUTES |
+                                              CB_READ_FAN_QUADS};
     return &o;
 }
 

@@ -48,7 +48,7 @@ assert 0.05 < r['quad_planarity_max'] < 0.2, r"
 check "bind --method qmvc succeeds" test $? -eq 0
 check "the qmvc sidecar keeps the quads, the rule and the method" $PY -c "
 import json; s = json.load(open('$T/q.json'))
-assert s['method'] == 'qmvc' and s['engine'] == 'cpu-fp64', s['engine']
+assert s['method'] == 'qmvc' and s['engine'] in ('cpu-fp64', 'opencl-fp64'), s['engine']
 assert s['cage']['faces'][1] == [4, 5, 6, 7], s['cage']['faces']
 assert len(s['cage']['faces']) == 6 and len(s['cage']['triangles']) == 12
 assert s['cage']['triangulation'] == 'quad-shorter-diagonal,fan-convex,ear-clip'"

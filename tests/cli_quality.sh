@@ -145,6 +145,6 @@ import json, re
 t = open('$T/text').read()
 x = float(re.search(r'max \|sum w - 1\| = (\S+)', t).group(1))
 q = json.load(open('$T/w.json'))['quality']['pou_max']
-assert x > 1e-10 and abs(x - q) <= 1e-3 * q, (x, q)"
+assert x > 1e-10 and abs(x - q) <= 5e-3 * q, (x, q)"  # printed with 3 digits
 
 [ "$failed" -eq 0 ]

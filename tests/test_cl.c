@@ -220,7 +220,8 @@ static void fp32_reconstruction(cb_method method)
         o.storage = st ? CB_DTYPE_F64 : CB_DTYPE_F32; /* F32: the CLI's and server's */
         cb_weights w = {0};
         cb_error err = {0};
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err), CB_OK);
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
+                         CB_OK);
         assert_int_equal(w.dtype, o.storage);
         double *buf = malloc(w.ncols * sizeof *buf);
         assert_non_null(buf);
@@ -290,10 +291,12 @@ static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
         cb_weights a = {0}, b = {0};
         cb_error err = {0};
         engine->host_pts = 0;
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &a, &err), CB_OK);
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &a, &err),
+                         CB_OK);
         size_t host = engine->host_pts;
         o.storage = CB_DTYPE_F32;
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &b, &err), CB_OK);
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &b, &err),
+                         CB_OK);
         assert_int_equal(a.dtype, CB_DTYPE_F64);
         assert_int_equal(b.dtype, CB_DTYPE_F32);
         assert_null(b.w);
@@ -308,7 +311,8 @@ static void f32_storage_holds_the_f64_storage_rows_rounded(void **state)
         assert_int_equal(differ, 0);
         /* fp64 binds ignore the request and store doubles. */
         cb_weights c = {0};
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, 64, &o, CB_PREC_FP64, &c, &err), CB_OK);
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, 64, &o, CB_PREC_FP64, &c, &err),
+                         CB_OK);
         assert_int_equal(c.dtype, CB_DTYPE_F64);
         assert_non_null(c.w);
         cb_weights_free(&a);
@@ -445,7 +449,8 @@ static void progress_is_reported_between_chunks_and_cancel_frees_everything(void
     progress_log l = {0, 0, 0, 0, 1};
     o.progress_user = &l;
     cb_weights w = {0};
-    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, NULL), CB_OK);
+    assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, NULL),
+                     CB_OK);
     assert_true(l.calls >= n / 256);
     assert_true(l.monotone);
     assert_int_equal(l.last, n);
@@ -455,7 +460,7 @@ static void progress_is_reported_between_chunks_and_cancel_frees_everything(void
     progress_log c = {0, 0, 0, 2, 1};
     o.progress_user = &c;
     cb_error err = {0};
-    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
+    assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
                      CB_ERR_CANCELED);
     assert_int_equal(c.calls, 2);
     assert_null(w.w);
@@ -467,7 +472,7 @@ static void progress_is_reported_between_chunks_and_cancel_frees_everything(void
     progress_log c2 = {0, 0, 0, 3, 1};
     o.progress_user = &c2;
     o.storage = CB_DTYPE_F32;
-    assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
+    assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &w, &err),
                      CB_ERR_CANCELED);
     assert_int_equal(c2.calls, 3);
     assert_null(w.wf);
@@ -953,13 +958,13 @@ static void qmvc_on_the_device_matches_the_reference_in_both_precisions(void **s
         cb_error err;
         assert_int_equal(cb_bind_qmvc(&cage, pts, n, &o, &ref, &err), CB_OK);
         size_t host0 = engine->host_pts;
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP64, &d64, &err),
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP64, &d64, &err),
                          CB_OK);
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &d32, &err),
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &d32, &err),
                          CB_OK);
         size_t host = engine->host_pts - host0;
         o.storage = CB_DTYPE_F32;
-        assert_int_equal(cb_bind_cl(engine, &cage, pts, n, &o, CB_PREC_FP32, &s32, &err),
+        assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, n, &o, CB_PREC_FP32, &s32, &err),
                          CB_OK);
         assert_int_equal(d64.method, CB_METHOD_QMVC);
         assert_int_equal(s32.dtype, CB_DTYPE_F32);
@@ -994,14 +999,24 @@ static void qmvc_on_the_device_of_a_triangle_cage_is_mvc(void **state)
     cb_bind_options q = {.method = CB_METHOD_QMVC}, m = {.method = CB_METHOD_MVC};
     cb_weights a, b;
     cb_error err;
-    assert_int_equal(cb_bind_cl(engine, &cage, pts, 400, &q, CB_PREC_FP32, &a, &err), CB_OK);
+    assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, pts, 400, &q, CB_PREC_FP32, &a, &err),
+                     CB_OK);
     assert_int_equal(cb_bind_cl(engine, &cage, pts, 400, &m, CB_PREC_FP32, &b, &err), CB_OK);
     assert_int_equal(a.method, CB_METHOD_QMVC);
     assert_memory_equal(a.w, b.w, 400 * a.ncols * sizeof *a.w);
     cb_weights_free(&a);
     cb_weights_free(&b);
+    /* The registry's qmvc with an engine is this bind. */
+    cb_method_params mp;
+    assert_int_equal(cb_method_params_init(&mp, CB_METHOD_QMVC, &err), CB_OK);
+    cb_run_options run = {0};
+    run.engine = engine;
+    run.precision = CB_PREC_FP32;
+    assert_int_equal(cb_bind_method(&cage, pts, 400, &mp, &run, &b, NULL, &err), CB_OK);
+    assert_int_equal(b.method, CB_METHOD_QMVC);
+    cb_weights_free(&b);
     double bad[3] = {0, INFINITY, 0};
-    assert_int_equal(cb_bind_cl(engine, &cage, bad, 1, &q, CB_PREC_FP32, &a, &err),
+    assert_int_equal(cbi_cl_bind_qmvc(engine, &cage, bad, 1, &q, CB_PREC_FP32, &a, &err),
                      CB_ERR_NONFINITE);
     assert_null(a.w);
     free(pts);

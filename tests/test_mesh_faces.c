@@ -329,6 +329,16 @@ static void a_convex_quad_splits_along_its_shorter_diagonal(void **state)
     const uint32_t u[6] = {2, 3, 0, 2, 0, 1};
     assert_memory_equal(m.tris, u, sizeof u);
     cb_mesh_free(&m);
+    /* Models may ask for fans: triangles that do not depend on positions. */
+    cb_read_options fan = {.skip = CB_READ_FAN_QUADS};
+    text = "v 0 0 0\nv 2 -1 0\nv 4 0 0\nv 2 1 0\nf 1 2 3 4\n";
+    cb_error err;
+    assert_int_equal(
+        cb_mesh_read_memory(text, strlen(text), CB_FMT_OBJ, "k.obj", &fan, &m, &err), CB_OK);
+    const uint32_t f[6] = {0, 1, 2, 0, 2, 3};
+    assert_memory_equal(m.tris, f, sizeof f);
+    assert_int_equal(cb_mesh_face_rule(&m, 0), CB_TRI_FAN);
+    cb_mesh_free(&m);
     /* A pentagon stays a fan from its first corner. */
     text = "v 0 0 0\nv 2 0 0\nv 3 1 0\nv 1 2 0\nv -1 1 0\nf 1 2 3 4 5\n";
     read_text(text, CB_FMT_OBJ, &m);

@@ -845,8 +845,6 @@ cb_result cb_bind_cl(cb_cl_engine *e, const cb_mesh *cage, const double *pts, si
                      cb_error *err)
 {
     if (!out) return cbi_err(err, CB_ERR_INVALID, "bind: NULL argument");
-    if (opt && opt->method == CB_METHOD_QMVC)
-        return cbi_cl_bind_qmvc(e, cage, pts, npts, opt, prec, out, err);
     return bind_run(e, cage, pts, npts, opt, prec, NULL, NULL, out, err);
 }
 

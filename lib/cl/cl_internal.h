@@ -133,9 +133,10 @@ cb_result cbi_cl_bind_imvc_select(const cb_mesh *cage, const double *pts, size_t
                                   const cb_imvc_options *opt, int product_kernel,
                                   cb_weights *out, cb_imvc_report *rep, cb_error *err);
 
-/* Quad mean value coordinates on the device (kernels/qmvc.cl), what
- * cb_bind_cl does for CB_METHOD_QMVC: rows normalized on the host, flagged
- * points by the fp64 reference; a cage without quads is MVC's bind. */
+/* Quad mean value coordinates on the device (kernels/qmvc.cl), as
+ * cb_bind_qmvc computes them (cb_bind_method's qmvc with an engine): rows
+ * normalized on the host, flagged points by the fp64 reference; a cage
+ * without quads is MVC's device bind. */
 cb_result cbi_cl_bind_qmvc(cb_cl_engine *e, const cb_mesh *cage, const double *pts, size_t npts,
                            const cb_bind_options *opt, cb_precision prec, cb_weights *out,
                            cb_error *err);

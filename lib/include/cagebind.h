@@ -244,6 +244,11 @@ cb_format cb_format_detect(const void *data, size_t size);
                                     * PLY face properties; names then label   \
                                     * the triangles */
 #define CB_READ_SKIP_ATTRIBUTES 2u /* texcoords, normals, names, properties */
+#define CB_READ_FAN_QUADS                                                  \
+    4u /* convex quads fanned from their first corner (CB_TRI_FAN) rather  \
+        * than split along the shorter diagonal: triangles that do not     \
+        * depend on the positions, so a deformed copy of a model read back \
+        * has the rest pose's triangles. For models; cages take the rule. */
 
 typedef struct cb_read_options {
     size_t max_vertices;    /* default 50,000,000 */
@@ -700,7 +705,8 @@ const cb_cl_device_info *cb_cl_engine_device(const cb_cl_engine *e);
  * so that the first real request pays no compile time. */
 cb_result cb_cl_engine_warm(cb_cl_engine *e, cb_precision p, cb_error *err);
 
-/* Same contract as cb_bind_cpu (MVC and Green). Regular points are computed
+/* Same contract as cb_bind_cpu (MVC and Green; QMVC on a device is
+ * cb_bind_method's, with an engine in the run options). Regular points are computed
  * on the device; points the kernel flags as near a cage vertex, edge or face
  * (thresholds depend on prec) and Green's exterior points are computed on
  * the host with the fp64 reference. fp64 on a device without it is

@@ -306,7 +306,7 @@ cb_result cbio_face_attr(cbio_builder *b, const uint32_t *idx, const uint32_t *v
         t[1] = idx[1];
         t[2] = idx[2];
     } else {
-        int k = cbio_triangulate(b->verts, idx, n, t, &b->ts);
+        int k = cbio_triangulate(b->verts, idx, n, !!(b->skip & CB_READ_FAN_QUADS), t, &b->ts);
         if (k < 0) return cbio_fail(b, CB_ERR_NOMEM, line, off, "out of memory");
         rule = (cb_tri_rule)k;
         b->polys_split++;

@@ -122,11 +122,12 @@ cb_result cbio_finish(cbio_builder *b, cb_mesh *out);
 
 /* Triangulates polygon idx[0..n), n >= 4, into out (3 * (n - 2) indices).
  * Convex quads (in the plane of their Newell normal) are split along their
- * shorter diagonal, other convex polygons become a fan from idx[0]; others
+ * shorter diagonal (fanned like the others with fan_quads), other convex
+ * polygons become a fan from idx[0]; others
  * are ear-clipped. Returns CB_TRI_DIAGONAL, CB_TRI_FAN or CB_TRI_EAR, or -1
  * when scratch allocation failed. */
-int cbio_triangulate(const double *verts, const uint32_t *idx, size_t n, uint32_t *out,
-                     cbio_tri_scratch *s);
+int cbio_triangulate(const double *verts, const uint32_t *idx, size_t n, int fan_quads,
+                     uint32_t *out, cbio_tri_scratch *s);
 void cbio_tri_scratch_free(cbio_tri_scratch *s);
 
 /* Text helpers. The input is not NUL-terminated: everything takes an end. */

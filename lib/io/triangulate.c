@@ -113,8 +113,8 @@ static int is_ear(const cbio_tri_scratch *s, size_t i)
     return 1;
 }
 
-int cbio_triangulate(const double *verts, const uint32_t *idx, size_t n, uint32_t *out,
-                     cbio_tri_scratch *s)
+int cbio_triangulate(const double *verts, const uint32_t *idx, size_t n, int fan_quads,
+                     uint32_t *out, cbio_tri_scratch *s)
 {
     const double *p0 = verts + 3 * (size_t)idx[0];
     double nx = 0, ny = 0, nz = 0;
@@ -170,7 +170,7 @@ int cbio_triangulate(const double *verts, const uint32_t *idx, size_t n, uint32_
     }
     /* All left turns but winding twice (a pentagram) is not convex. */
     if (convex && fabs(turning - 2 * M_PI) > 1e-6) convex = 0;
-    if (convex && n == 4) {
+    if (convex && n == 4 && !fan_quads) {
         quad_split(verts, idx, out);
         return CB_TRI_DIAGONAL;
     }

@@ -1,6 +1,7 @@
 /* Each method's bind for cb_bind_method: the run options on top of the
  * options the parameters filled, then the method's own entry point. */
 #include "core/internal.h"
+#include "cl/cl_internal.h"
 #include "cl/cl_stream.h"
 #include "coords/stream_internal.h"
 #include "methods_internal.h"
@@ -72,6 +73,6 @@ cb_result cbi_method_bind_qmvc(const cb_mesh *cage, const double *pts, size_t np
     cb_bind_options b = affine_options(o);
     b.method = CB_METHOD_QMVC;
     if (run->engine)
-        return cb_bind_cl(run->engine, cage, pts, npts, &b, run->precision, out, err);
+        return cbi_cl_bind_qmvc(run->engine, cage, pts, npts, &b, run->precision, out, err);
     return cb_bind_qmvc(cage, pts, npts, &b, out, err);
 }
