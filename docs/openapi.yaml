@@ -831,7 +831,7 @@ components:
       minLength: 1
     Method:
       type: string
-      enum: [mvc, green, harmonic, imvc]
+      enum: [mvc, green, harmonic, imvc, qmvc]
     Precision:
       type: string
       enum: [fp32, fp64]
@@ -879,6 +879,7 @@ components:
         - $ref: "#/components/schemas/BindGreen"
         - $ref: "#/components/schemas/BindHarmonic"
         - $ref: "#/components/schemas/BindImvc"
+        - $ref: "#/components/schemas/BindQmvc"
       discriminator:
         propertyName: method
         mapping:
@@ -886,6 +887,7 @@ components:
           green: "#/components/schemas/BindGreen"
           harmonic: "#/components/schemas/BindHarmonic"
           imvc: "#/components/schemas/BindImvc"
+          qmvc: "#/components/schemas/BindQmvc"
     BindMvc:
       type: object
       required: [mesh, cage, method]
@@ -926,12 +928,27 @@ components:
         method: {const: imvc}
         precision: {$ref: "#/components/schemas/Precision"}
         params: {$ref: "#/components/schemas/ImvcParams"}
+    BindQmvc:
+      type: object
+      required: [mesh, cage, method]
+      additionalProperties: false
+      properties:
+        mesh: {$ref: "#/components/schemas/ContentId"}
+        cage: {$ref: "#/components/schemas/ContentId"}
+        method: {const: qmvc}
+        precision: {$ref: "#/components/schemas/Precision"}
+        params: {$ref: "#/components/schemas/QmvcParams"}
     MvcParams:
       type: object
       additionalProperties: false
       properties:
         tol_rel: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 1.0e-10, description: geometric tolerance relative to the cage's diagonal; in the binding id only when given}
     GreenParams:
+      type: object
+      additionalProperties: false
+      properties:
+        tol_rel: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 1.0e-10, description: geometric tolerance relative to the cage's diagonal; in the binding id only when given}
+    QmvcParams:
       type: object
       additionalProperties: false
       properties:
@@ -1002,6 +1019,7 @@ components:
         engine: {type: string, description: "where it ran, <device>-<precision>: opencl-fp32, opencl-fp64 or cpu-fp64 (bindings stored by older releases keep their release string here)"}
         version: {type: string, description: the cagebind release that computed the weights}
         weights_version: {type: integer, description: what the weights are; part of the binding id}
+        triangulation: {type: string, description: "the rule that split the cage's polygons into the triangles the weights use (quad-shorter-diagonal,fan-convex,ear-clip; README, Formats)"}
         device: {type: string}
         points: {type: integer}
         columns: {type: integer}

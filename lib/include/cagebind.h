@@ -35,7 +35,7 @@ const char *cb_version(void);
 /* The weights' own version: what a bind computes for given inputs. It goes
  * into binding ids and sidecars and changes only when results change (a
  * new formula, a fixed bug), never with a release that computes the same. */
-#define CB_WEIGHTS_VERSION 1
+#define CB_WEIGHTS_VERSION 2
 
 /* ------------------------------------------------------------------------ */
 /* Results and errors                                                        */
@@ -77,16 +77,24 @@ void cb_error_format(const cb_error *err, char *buf, size_t cap);
 /* ------------------------------------------------------------------------ */
 /* Meshes                                                                     */
 
-/* How the triangles of one face as read were made. A polygon is projected
- * into the plane of its Newell normal; when it turns left at every corner
- * and once in total it is convex and becomes a fan from its first corner,
- * otherwise it is ear-clipped (Meisters 1975). A polygon with no plane
- * (collinear corners) is fanned too. */
+/* How the triangles of one face as read were made: the one triangulation
+ * rule of every method that uses triangles. A polygon is projected into the
+ * plane of its Newell normal; when it turns left at every corner and once in
+ * total it is convex: a convex quad is split along its shorter diagonal
+ * (ties: the diagonal through the corner of least vertex index), a larger
+ * convex polygon becomes a fan from its first corner. Anything else is
+ * ear-clipped (Meisters 1975). A polygon with no plane (collinear corners)
+ * is fanned. */
 typedef enum cb_tri_rule {
     CB_TRI_AS_READ = 0, /* a triangle in the file: one triangle, corners kept */
     CB_TRI_FAN,         /* n corners -> (c0 ck ck+1), k = 1 .. n-2 */
     CB_TRI_EAR,         /* ear clipping; n - 2 triangles, orientation kept */
+    CB_TRI_DIAGONAL,    /* convex quad: (c0 c1 c2)(c0 c2 c3) when |c0 c2| is the
+                         * shorter diagonal, else (c1 c2 c3)(c1 c3 c0) */
 } cb_tri_rule;
+
+/* The rule above as the sidecar and the binding metadata name it. */
+#define CB_TRIANGULATION_RULE "quad-shorter-diagonal,fan-convex,ear-clip"
 
 /* "No index": a corner without a texture coordinate or normal, a face before
  * the first g / o / usemtl statement. */
@@ -249,6 +257,11 @@ cb_format cb_format_detect(const void *data, size_t size);
                                     * PLY face properties; names then label   \
                                     * the triangles */
 #define CB_READ_SKIP_ATTRIBUTES 2u /* texcoords, normals, names, properties */
+#define CB_READ_FAN_QUADS                                                  \
+    4u /* convex quads fanned from their first corner (CB_TRI_FAN) rather  \
+        * than split along the shorter diagonal: triangles that do not     \
+        * depend on the positions, so a deformed copy of a model read back \
+        * has the rest pose's triangles. For models; cages take the rule. */
 
 typedef struct cb_read_options {
     size_t max_vertices;    /* default 50,000,000 */
@@ -356,7 +369,23 @@ typedef struct cb_cage_report {
     /* Filled by cb_cage_check_points / the CLI with --mesh. */
     int has_points;
     size_t inside, outside, on;
+    /* Quads among the faces as read and their planarity: a quad's distance
+     * from planar is the largest distance of a corner from its best-fit
+     * plane (through the corners' centroid, normal to both diagonals: the
+     * plane halfway between the diagonal lines, which for a quad is the
+     * Newell plane), over its longer diagonal. A quad above
+     * CB_QUAD_NONPLANAR_REL is strongly non-planar: its triangulation, and so
+     * any triangle method's weights, depend on the diagonal chosen (qmvc
+     * uses the bilinear quad itself). Informational: no cage is refused for
+     * it. */
+    size_t quads;
+    size_t nonplanar_quads;     /* above CB_QUAD_NONPLANAR_REL */
+    double quad_planarity_max;  /* 0 for no quads */
+    size_t quad_planarity_face; /* the face as read where the max is (as
+                                   numbered for the file: see numbering) */
 } cb_cage_report;
+
+#define CB_QUAD_NONPLANAR_REL 0.05
 
 /* Validates a cage. When the cage is closed, manifold and consistently oriented
  * but inverted, it is flipped in place (unless no_fix_orientation) and
@@ -393,6 +422,7 @@ typedef enum cb_method {
     CB_METHOD_GREEN,
     CB_METHOD_HARMONIC,
     CB_METHOD_IMVC,
+    CB_METHOD_QMVC,
 } cb_method;
 
 const char *cb_method_name(cb_method m);      /* "mvc", "green", ... */
@@ -477,6 +507,20 @@ cb_result cb_bind_cpu(const cb_mesh *cage, const double *pts, size_t npts,
  * interpolation and unnorm is unset). */
 int cb_mvc_point(const double *cverts, size_t nv, const uint32_t *tris, size_t nt,
                  const double p[3], double tol, double *w, double *unnorm, double *dist);
+
+/* Quad mean value coordinates (Thiery, Memari, Boubekeur 2018), fp64 CPU
+ * reference, single thread: out->method = CB_METHOD_QMVC, one column per
+ * cage vertex, rows normalized. The cage's faces as read decide: each convex
+ * quad is the bilinear patch through its corners (its weights the
+ * quad-MVC integral, evaluated by adaptive Gauss-Legendre quadrature on the
+ * patch to about 1e-10 relative, then linear precision restored exactly),
+ * other faces use their triangles as MVC does; a cage of triangles gets
+ * exactly cb_bind_cpu's MVC. Points on the cage get the surface
+ * interpolation (bilinear on a quad), points outside the signed integrals
+ * normalized, as MVC. opt may be NULL (defaults; opt->method is not read).
+ * On error or cancel *out is left zeroed. */
+cb_result cb_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
+                       const cb_bind_options *opt, cb_weights *out, cb_error *err);
 
 /* One point, Green: writes nv phi and nt psi values (raw, no exterior
  * extension). Face normals are outward unit normals of the triangles. */
@@ -681,7 +725,8 @@ const cb_cl_device_info *cb_cl_engine_device(const cb_cl_engine *e);
  * so that the first real request pays no compile time. */
 cb_result cb_cl_engine_warm(cb_cl_engine *e, cb_precision p, cb_error *err);
 
-/* Same contract as cb_bind_cpu (MVC and Green). Regular points are computed
+/* Same contract as cb_bind_cpu (MVC and Green; QMVC on a device is
+ * cb_bind_method's, with an engine in the run options). Regular points are computed
  * on the device; points the kernel flags as near a cage vertex, edge or face
  * (thresholds depend on prec) and Green's exterior points are computed on
  * the host with the fp64 reference. fp64 on a device without it is

@@ -1,6 +1,7 @@
 /* Each method's bind for cb_bind_method: the run options on top of the
  * options the parameters filled, then the method's own entry point. */
 #include "core/internal.h"
+#include "cl/cl_internal.h"
 #include "cl/cl_stream.h"
 #include "coords/stream_internal.h"
 #include "methods_internal.h"
@@ -61,4 +62,17 @@ cb_result cbi_method_bind_imvc(const cb_mesh *cage, const double *pts, size_t np
     m.cl_engine = o->run->engine;
     m.cl_precision = o->run->precision;
     return cb_bind_imvc(cage, pts, npts, &m, out, &rep->imvc, err);
+}
+
+cb_result cbi_method_bind_qmvc(const cb_mesh *cage, const double *pts, size_t npts,
+                               const method_options *o, cb_weights *out, cb_bind_reports *rep,
+                               cb_error *err)
+{
+    (void)rep;
+    const cb_run_options *run = o->run;
+    cb_bind_options b = affine_options(o);
+    b.method = CB_METHOD_QMVC;
+    if (run->engine)
+        return cbi_cl_bind_qmvc(run->engine, cage, pts, npts, &b, run->precision, out, err);
+    return cb_bind_qmvc(cage, pts, npts, &b, out, err);
 }
