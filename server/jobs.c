@@ -60,7 +60,10 @@ void cbd_new_job_id(char out[48])
 
 unsigned cbd_read_skip(int is_cage)
 {
-    return CB_READ_SKIP_ATTRIBUTES | (is_cage ? 0u : CB_READ_SKIP_FACES);
+    /* Models keep fanned quads, as the CLI reads them: their triangles do not
+     * depend on the positions, so a deformed model measures against its rest
+     * pose triangle for triangle. Cages take the shorter-diagonal rule. */
+    return CB_READ_SKIP_ATTRIBUTES | (is_cage ? 0u : CB_READ_SKIP_FACES | CB_READ_FAN_QUADS);
 }
 
 cb_result cbd_load_mesh(cbd_store *s, const char *id, int is_cage, size_t max_vertices,
