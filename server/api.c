@@ -51,6 +51,26 @@ static void reply_not_modified(cbd_reply *rp, const char *etag)
     cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", etag);
 }
 
+/* A store write that failed: 507 when the data directory's disk was found
+ * full (cbd_store_full), else 500. */
+static void reply_store_failed(cbd_request *rq, cbd_reply *rp, const char *what)
+{
+    if (cbd_store_full(cbd_server_store(rq->srv)))
+        cbd_reply_problem(rp, rq, 507, "insufficient-storage",
+                          "%s: the data directory's disk is full; DELETE meshes, cages or "
+                          "bindings to free space",
+                          what);
+    else
+        cbd_reply_problem(rp, rq, 500, "store-failed", "%s", what);
+}
+
+/* A use of a binding, for --retain-bindings (no write when it is off). */
+static void touch_binding(cbd_request *rq, const char *id)
+{
+    if (cbd_server_config(rq->srv)->retain_bindings > 0)
+        cbd_store_binding_touch(cbd_server_store(rq->srv), id);
+}
+
 static int valid_id(const char *id)
 {
     if (strncmp(id, "sha256:", 7) != 0 || strlen(id) != 71) return 0;
@@ -341,7 +361,7 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
     if (!s || cbd_store_commit_object(store, table, rq->body_path, rq->body_id, rq->body_size,
                                       ctype, s)) {
         free(s);
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot store the %s", kind);
+        reply_store_failed(rq, rp, is_cage ? "cannot store the cage" : "cannot store the mesh");
         goto cleanup;
     }
     rq->body_path[0] = 0; /* renamed into the store */
@@ -527,7 +547,7 @@ static void delete_object(cbd_request *rq, cbd_reply *rp, int is_cage)
                           "bindings or unfinished jobs use it",
                           is_cage ? "cage" : "mesh", id, by);
     else
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete %s", id);
+        reply_store_failed(rq, rp, "cannot delete it");
 }
 
 static void h_delete_mesh(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
@@ -672,7 +692,7 @@ static void h_delete_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                           "delete it once it is canceled",
                           id, state, id);
     else
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete job %s", id);
+        reply_store_failed(rq, rp, "cannot delete the job");
 }
 
 static void h_list_jobs(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
@@ -1032,7 +1052,7 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     case CBD_SUBMIT_REFUSED:
         cbd_reply_problem(rp, rq, adm.status, adm.slug, "%s", adm.detail);
         break;
-    default: cbd_reply_problem(rp, rq, 500, "store-failed", "cannot create the job");
+    default: reply_store_failed(rq, rp, "cannot create the job");
     }
 cleanup:
     cbd_job_row_free(&job);
@@ -1228,7 +1248,7 @@ static void h_delete_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     else if (r == 1)
         cbd_reply_problem(rp, rq, 404, "not-found", "no binding with id %s", id);
     else
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete binding %s", id);
+        reply_store_failed(rq, rp, "cannot delete the binding");
 }
 
 /* Streams the weights: the stored rows (f64, or f32 for an fp32 binding),
@@ -1477,6 +1497,7 @@ static void h_get_weights(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                           b.id);
         goto cleanup;
     }
+    touch_binding(rq, b.id);
     w->data_off = b.data_offset;
     w->npoints = (size_t)b.npoints;
     w->nsrc = (size_t)b.ncols;
@@ -1988,6 +2009,7 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     }
     wload_ctx wl = {store, &b, method};
     int hit = 0;
+    touch_binding(rq, b.id);
     went = cbd_wcache_acquire(cbd_server_wcache(rq->srv), b.id, b.weights, wload, &wl, &hit);
     if (!went) {
         cbd_reply_problem(rp, rq, 500, "store-failed",

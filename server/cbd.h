@@ -87,10 +87,17 @@ typedef struct cbd_config {
     size_t max_memory;    /* bytes of one bind's working memory (harmonic's
                              grid); 0 = half the machine's memory */
     int log_level;
-    char openapi[1024]; /* path of openapi.yaml; "" = search */
-    char engine[16];    /* "auto" | "cpu" | "opencl" */
-    int quiet;          /* do not print the "listening on" line */
+    char openapi[1024];     /* path of openapi.yaml; "" = search */
+    char engine[16];        /* "auto" | "cpu" | "opencl" */
+    int quiet;              /* do not print the "listening on" line */
+    double retain_jobs;     /* seconds a finished job is kept; 0 = forever */
+    double retain_bindings; /* seconds an unused binding is kept; 0 = forever */
+    double collect_every;   /* seconds between two collector passes */
+    size_t reserve;         /* bytes of DATA/reserve, released on a full disk */
 } cbd_config;
+
+/* "90s", "30m", "12h", "30d" (or bare seconds) into seconds; 0 on success. */
+int cbd_parse_duration(const char *v, double *out);
 
 void cbd_config_defaults(cbd_config *c);
 /* Sets one key (flag name without dashes). 0 on success, else -1 and msg. */
@@ -110,7 +117,9 @@ typedef enum cbd_job_failure {
     CBD_JOB_MESH_UNREADABLE = 1, /* the stored mesh does not load */
     CBD_JOB_CAGE_UNREADABLE = 2, /* the stored cage does not load or validate */
     CBD_JOB_BIND_FAILED = 3,     /* the engine refused or failed the bind */
-    CBD_JOB_STORE_FAILED = 4     /* the weights or the binding were not stored */
+    CBD_JOB_STORE_FAILED = 4,    /* the weights or the binding were not stored */
+    CBD_JOB_INTERRUPTED = 5,     /* running through two unclean exits of the daemon */
+    CBD_JOB_NO_SPACE = 6         /* the data directory's disk was full */
 } cbd_job_failure;
 
 typedef struct cbd_job_row {
@@ -144,7 +153,9 @@ void cbd_store_blob_path(const cbd_store *s, const char *id, char *out, size_t c
 /* A fresh temp file path under DIR/tmp; fd returned (or -1). */
 int cbd_store_temp(const cbd_store *s, char *path, size_t cap);
 /* fsyncs the temp file, renames it to the blob of id (or drops it when the
- * blob already exists) and records the size. 0 on success. */
+ * blob already exists) and records the size. 0 on success. A blob no row
+ * names is the collector's (cbd_store_collect): commit_object and
+ * commit_binding put the blob and its row in one step. */
 int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, long long size);
 /* commit_blob and the object row of table in one step under the store lock:
  * a concurrent delete of the same content sees both or neither, so no row
@@ -222,8 +233,46 @@ int cbd_store_job_list(cbd_store *s, const char *after, int limit, cbd_job_row *
  * deleted, 1 absent, 2 still queued or running (left as it is), -1 error.
  * state gets the job's state when it exists. */
 int cbd_store_job_delete(cbd_store *s, const char *id, char state[16]);
-/* Running jobs become queued; ids of all queued jobs (by seq) returned. */
+/* Jobs the store holds as running were running when the daemon exited
+ * uncleanly (a clean stop queues them again): each counts the exit, and
+ * becomes queued, or failed (CBD_JOB_INTERRUPTED, "interrupted twice") at
+ * its second. Ids of all queued jobs (by seq) returned. */
 int cbd_store_jobs_recover(cbd_store *s, char (**ids)[48], int *n);
+/* The unclean exits a job ran through; -1 when it does not exist. */
+int cbd_store_job_interrupts(cbd_store *s, const char *id);
+
+/* Storage life. Finished jobs that finished before `before` (cbd_now
+ * seconds) are deleted: their count, or -1. */
+long long cbd_store_expire_jobs(cbd_store *s, double before);
+/* Records a use of a binding (weights read, deform) for --retain-bindings;
+ * written at most once a minute per binding. */
+void cbd_store_binding_touch(cbd_store *s, const char *id);
+/* Up to limit bindings last used (or made) before `before`, oldest first:
+ * *ids malloc'ed. 0 or -1. */
+int cbd_store_bindings_unused(cbd_store *s, double before, int limit, char (**ids)[72], int *n);
+typedef struct cbd_collect_stats {
+    long long blobs;   /* blob files looked at */
+    long long removed; /* of them, named by no mesh, cage or binding: deleted */
+    long long bytes_freed;
+    long long rows_removed; /* blob rows without a user */
+} cbd_collect_stats;
+/* Deletes every blob no mesh, cage or binding names (an upload or a bind
+ * interrupted between its blob and its row, a delete between its commit
+ * and its unlink). Never one in use: a commit's blob and rows, and each
+ * blob's check and unlink here, happen under the store lock. 0 or -1. */
+int cbd_store_collect(cbd_store *s, cbd_collect_stats *out);
+
+/* The disk of the data directory. The reserve (DATA/reserve, bytes; 0:
+ * none) is preallocated room that a delete on a full disk releases, so
+ * that DELETE always works; cbd_store_space_check makes it again and
+ * clears the full state once the space is back. cbd_store_full: 1 after a
+ * write found the disk full (ENOSPC, SQLITE_FULL) until then, so that the
+ * failure is answered 507; cbd_store_note_full records an errno seen
+ * outside the store. */
+void cbd_store_set_reserve(cbd_store *s, long long bytes);
+void cbd_store_space_check(cbd_store *s);
+int cbd_store_full(cbd_store *s);
+void cbd_store_note_full(cbd_store *s, int err);
 
 /* Maps a whole file read-only (size 0 gives a non-NULL dummy). 0 on success. */
 int cbd_map_file(const char *path, void **data, size_t *size);
@@ -378,6 +427,17 @@ void cbd_wcache_release(cbd_wcache *c, cbd_wentry *e);
 /* Evicts the entries of a binding (it was deleted). */
 void cbd_wcache_drop(cbd_wcache *c, const char *binding);
 void cbd_wcache_stats(cbd_wcache *c, cbd_wcache_info *out);
+
+/* ------------------------------------------------------------ collect.c */
+
+/* The collector: a thread that every cfg->collect_every seconds expires
+ * finished jobs (--retain-jobs), evicts unused bindings
+ * (--retain-bindings; their cached weights dropped from wc), deletes blobs
+ * nothing uses and puts the reserve back. cbd_collect_once is one pass. */
+typedef struct cbd_collector cbd_collector;
+void cbd_collect_once(cbd_store *s, cbd_wcache *wc, const cbd_config *cfg);
+cbd_collector *cbd_collector_start(cbd_store *s, cbd_wcache *wc, const cbd_config *cfg);
+void cbd_collector_stop(cbd_collector *c);
 
 /* ------------------------------------------------------------ metrics.c */
 

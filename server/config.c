@@ -33,6 +33,31 @@ void cbd_config_defaults(cbd_config *c)
     if (c->max_memory == 0) c->max_memory = (size_t)2 << 30;
     c->log_level = CBD_LOG_INFO;
     snprintf(c->engine, sizeof c->engine, "auto");
+    c->retain_jobs = 7 * 86400.0;
+    c->retain_bindings = 0;
+    c->collect_every = 600;
+    c->reserve = (size_t)8 << 20;
+}
+
+int cbd_parse_duration(const char *v, double *out)
+{
+    char *end;
+    errno = 0;
+    if (!*v || *v == '-' || *v == '+' || *v == ' ') return -1;
+    double x = strtod(v, &end);
+    if (errno || end == v || !(x >= 0) || x > 1e12) return -1;
+    double mul = 1;
+    switch (*end) {
+    case 0: break;
+    case 's': mul = 1; break;
+    case 'm': mul = 60; break;
+    case 'h': mul = 3600; break;
+    case 'd': mul = 86400; break;
+    default: return -1;
+    }
+    if (*end && end[1]) return -1;
+    *out = x * mul;
+    return 0;
 }
 
 static int parse_size(const char *v, size_t *out)
@@ -158,6 +183,38 @@ int cbd_config_set(cbd_config *c, const char *key, const char *value, char *msg,
             *sizes[i].dst = sz;
             return 0;
         }
+    struct {
+        const char *name;
+        double *dst;
+        int zero_ok;
+    } durations[] = {
+        {"retain-jobs", &c->retain_jobs, 1},
+        {"retain-bindings", &c->retain_bindings, 1},
+        {"collect-every", &c->collect_every, 0},
+    };
+    for (size_t i = 0; i < sizeof durations / sizeof durations[0]; i++)
+        if (strcmp(key, durations[i].name) == 0) {
+            double d;
+            if (cbd_parse_duration(value, &d) || (!durations[i].zero_ok && d < 0.1)) {
+                snprintf(msg, cap,
+                         "--%s: expected a duration such as 90s, 30m, 12h or 30d%s, got '%s'",
+                         key, durations[i].zero_ok ? " (0: forever)" : " (at least 0.1s)",
+                         value);
+                return -1;
+            }
+            *durations[i].dst = d;
+            return 0;
+        }
+    if (strcmp(key, "reserve") == 0) { /* 0 is allowed: no reserve */
+        if (parse_size(value, &sz)) {
+            snprintf(msg, cap,
+                     "--reserve: expected a byte count (suffix k, M, G allowed), got '%s'",
+                     value);
+            return -1;
+        }
+        c->reserve = sz;
+        return 0;
+    }
     if (strcmp(key, "weights-cache") == 0) { /* 0 is allowed: no cache */
         if (parse_size(value, &sz)) {
             snprintf(msg, cap,
@@ -264,6 +321,15 @@ void cbd_config_usage(FILE *f)
         "                            memory) -> 413\n"
         "  --weights-cache BYTES     loaded weights kept in memory for deform requests,\n"
         "                            least recently used evicted first (default 1G; 0: none)\n"
+        "  --retain-jobs DURATION    finished jobs are forgotten this long after they end\n"
+        "                            (90s, 30m, 12h, 30d; default 7d; 0: never)\n"
+        "  --retain-bindings DURATION  bindings whose weights were not downloaded or\n"
+        "                            deformed for this long are deleted (default 0: never)\n"
+        "  --collect-every DURATION  how often the collector expires jobs and bindings and\n"
+        "                            deletes blobs nothing uses (default 10m; also at start)\n"
+        "  --reserve BYTES           room kept preallocated in DATA/reserve and released\n"
+        "                            when the disk fills, so that DELETE always works\n"
+        "                            (default 8M; 0: none)\n"
         "  --engine auto|cpu|opencl  compute engine (default auto: OpenCL when a device\n"
         "                            exists and the build has it, else the CPU reference)\n"
         "  --openapi FILE            OpenAPI document served at /v1/openapi.yaml (default:\n"

@@ -35,6 +35,7 @@ struct cbd_server {
     cbd_jobs *jobs;
     cbd_pool *pool;
     cbd_wcache *wcache;
+    cbd_collector *collector;
     struct MHD_Daemon *mhd;
     int port;
     char *openapi;
@@ -606,6 +607,7 @@ static void store_bytes(conn_state *st, const void *data, size_t n)
         if (w < 0 && errno == EINTR) continue;
         if (w <= 0) {
             st->write_failed = 1;
+            if (w < 0) cbd_store_note_full(st->srv->store, errno);
             return;
         }
         p += w;
@@ -1106,12 +1108,16 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
         goto fail;
     }
     if (cbd_store_open(cfg->data_dir, &s->store, msg, cap)) goto fail;
+    cbd_store_set_reserve(s->store, (long long)cfg->reserve);
+    /* What a crash left (blobs no row names) goes before the first request. */
+    cbd_collect_once(s->store, NULL, cfg);
     cbd_jobs_limits lim = {cfg->max_vertices, cfg->max_cage_vertices, cfg->max_queue};
     s->jobs = cbd_jobs_start(s->store, cfg->workers, cfg->engine, &lim, cbd_metrics_job_event,
                              s->metrics);
     s->pool = cbd_pool_create(cfg->request_workers, cfg->engine);
     s->wcache = cbd_wcache_create(cfg->weights_cache);
-    if (!s->jobs || !s->pool || !s->wcache) {
+    s->collector = s->wcache ? cbd_collector_start(s->store, s->wcache, cfg) : NULL;
+    if (!s->jobs || !s->pool || !s->wcache || !s->collector) {
         snprintf(msg, cap, "cannot start worker threads");
         goto fail;
     }
@@ -1198,6 +1204,7 @@ void cbd_server_stop(cbd_server *s)
     s->pool = NULL;
     if (s->mhd) MHD_stop_daemon(s->mhd);
     cbd_jobs_stop(s->jobs);
+    cbd_collector_stop(s->collector);
     cbd_wcache_free(s->wcache); /* after the pool: no deform holds an entry */
     cbd_store_close(s->store);
     free(s->openapi);

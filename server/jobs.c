@@ -177,6 +177,7 @@ typedef struct blob_sink {
     size_t esize;
     long long size, data_offset;
     long long flushed; /* bytes handed to writeback so far */
+    int nospace;       /* a write found the disk full */
 } blob_sink;
 
 /* Writeback starts every WRITEBACK_STEP bytes while the bind computes, so
@@ -184,8 +185,12 @@ typedef struct blob_sink {
  * blob. */
 #define WRITEBACK_STEP (32ll << 20)
 
-static cb_result blob_fail(cb_error *err, const char *what)
+static cb_result blob_fail(blob_sink *b, cb_error *err, const char *what)
 {
+    if (errno == ENOSPC || errno == EDQUOT) {
+        b->nospace = 1;
+        cbd_store_note_full(b->store, errno);
+    }
     if (err) {
         memset(err, 0, sizeof *err);
         err->code = CB_ERR_IO;
@@ -227,16 +232,16 @@ static cb_result blob_begin(void *user, const cb_weights *shape, cb_error *err)
     if (!b->ctx) b->ctx = EVP_MD_CTX_new();
     if (!b->ctx || EVP_DigestInit_ex(b->ctx, EVP_sha256(), NULL) != 1) {
         errno = ENOMEM;
-        return blob_fail(err, "hashing the weights");
+        return blob_fail(b, err, "hashing the weights");
     }
     cb_result r = cb_npy_header(b->shape.dtype, dims, 2, hdr, sizeof hdr, &hlen);
-    if (r != CB_OK) return blob_fail(err, "the weights' .npy header");
+    if (r != CB_OK) return blob_fail(b, err, "the weights' .npy header");
     b->fd = cbd_store_temp(b->store, b->tmp, sizeof b->tmp);
     if (b->fd < 0) {
         b->tmp[0] = 0;
-        return blob_fail(err, "creating the weights blob");
+        return blob_fail(b, err, "creating the weights blob");
     }
-    if (write_all(b->fd, hdr, hlen)) return blob_fail(err, "writing the weights blob");
+    if (write_all(b->fd, hdr, hlen)) return blob_fail(b, err, "writing the weights blob");
     EVP_DigestUpdate(b->ctx, hdr, hlen);
     b->data_offset = (long long)hlen;
     b->size = (long long)hlen;
@@ -251,7 +256,7 @@ static cb_result blob_rows(void *user, size_t first, size_t count, const void *d
     blob_sink *b = user;
     size_t n = count * b->shape.ncols * b->esize;
     if (b->fd < 0 || write_all(b->fd, data, n))
-        return blob_fail(err, "writing the weights blob");
+        return blob_fail(b, err, "writing the weights blob");
     EVP_DigestUpdate(b->ctx, data, n);
     b->size += (long long)n;
 #ifdef SYNC_FILE_RANGE_WRITE
@@ -466,13 +471,19 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
         job_interrupted(jobs, sl, &row);
         goto cleanup;
     }
+    if (r != CB_OK && bs.nospace) {
+        set_error(&row, CBD_JOB_NO_SPACE, r, &err, "writing the weights: the disk is full");
+        goto failed;
+    }
     if (r != CB_OK) {
         set_error(&row, CBD_JOB_BIND_FAILED, r, &err, "binding");
         goto failed;
     }
 
     if (job_store(jobs, &row, &bs, &q, &reports, cbd_engine_last_engine(eng), &err)) {
-        set_error(&row, CBD_JOB_STORE_FAILED, CB_ERR_IO, &err, "storing");
+        int full = bs.nospace || cbd_store_full(store);
+        set_error(&row, full ? CBD_JOB_NO_SPACE : CBD_JOB_STORE_FAILED, CB_ERR_IO, &err,
+                  full ? "storing: the disk is full" : "storing");
         goto failed;
     }
     snprintf(row.state, sizeof row.state, "succeeded");

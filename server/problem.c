@@ -14,6 +14,8 @@ static const char *failure_slug(cbd_job_failure f)
     case CBD_JOB_CAGE_UNREADABLE: return "cage-unreadable";
     case CBD_JOB_BIND_FAILED: return "bind-failed";
     case CBD_JOB_STORE_FAILED: return "store-failed";
+    case CBD_JOB_INTERRUPTED: return "interrupted";
+    case CBD_JOB_NO_SPACE: return "insufficient-storage";
     case CBD_JOB_OK: break;
     }
     return "job-failed";
@@ -29,7 +31,9 @@ int cbd_job_failure_status(cbd_job_failure f, cb_result r)
          * cage, over its memory limit) are the client's to change. */
         if (r == CB_ERR_NOMEM) return 507;
         return r == CB_ERR_INVALID || r == CB_ERR_LIMIT || r == CB_ERR_CAGE ? 422 : 500;
+    case CBD_JOB_NO_SPACE: return 507;
     case CBD_JOB_STORE_FAILED:
+    case CBD_JOB_INTERRUPTED:
     case CBD_JOB_OK: break;
     }
     return 500;

@@ -11,16 +11,20 @@
 #include <fcntl.h>
 #include <jansson.h>
 #include <sqlite3.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 struct cbd_store {
     char dir[1024];
     sqlite3 *db;
     pthread_mutex_t mu;
+    long long reserve; /* bytes of DIR/reserve, 0: none */
+    atomic_int full;   /* a write found the disk full; space_check clears it */
 };
 
 /* ------------------------------------------------------------- migrations
@@ -144,6 +148,15 @@ done:
 static const char schema_v3[] = "ALTER TABLE bindings ADD COLUMN dtype TEXT NOT NULL DEFAULT "
                                 "'f64';";
 
+/* Version 4: storage life. A job counts the unclean exits it was running
+ * through (a second one fails it: cbd_store_jobs_recover); a binding keeps
+ * when it was last used (its weights downloaded, a deform), for
+ * --retain-bindings. */
+static const char schema_v4[] = "ALTER TABLE jobs ADD COLUMN interrupts INTEGER NOT NULL "
+                                "DEFAULT 0;"
+                                "ALTER TABLE bindings ADD COLUMN used REAL;"
+                                "CREATE INDEX IF NOT EXISTS jobs_finished ON jobs(finished);";
+
 typedef struct migration {
     const char *what;
     const char *sql;
@@ -154,6 +167,7 @@ static const migration migrations[] = {
     {"the first tables", schema_v1, NULL},
     {"job failures as kind, result and message", schema_v2, v2_convert},
     {"weights blobs in the binding's dtype", schema_v3, NULL},
+    {"interrupted jobs counted, bindings' last use", schema_v4, NULL},
 };
 
 #define STORE_VERSION ((int)(sizeof migrations / sizeof migrations[0]))
@@ -305,7 +319,7 @@ int cbd_store_open(const char *dir, cbd_store **out, char *msg, size_t cap)
     /* A newer store is refused before anything, the journal mode included,
      * is written to it. */
     if (newer_than_known(s->db, path, msg, cap)) goto fail;
-    if (sqlite3_exec(s->db, "PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL;", NULL, NULL,
+    if (sqlite3_exec(s->db, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;", NULL, NULL,
                      &emsg) != SQLITE_OK) {
         snprintf(msg, cap, "%s: journal: %s", path, emsg ? emsg : "?");
         sqlite3_free(emsg);
@@ -384,11 +398,17 @@ static void col_copy(sqlite3_stmt *st, int i, char *dst, size_t cap)
     snprintf(dst, cap, "%s", t ? (const char *)t : "");
 }
 
+static void note_sqlite(cbd_store *s, int rc)
+{
+    if ((rc & 0xff) == SQLITE_FULL) atomic_store(&s->full, 1);
+}
+
 /* Runs a statement that returns no rows; -1 on error. */
 static int exec_done(cbd_store *s, sqlite3_stmt *st)
 {
     int rc = sqlite3_step(st);
     if (rc != SQLITE_DONE) {
+        note_sqlite(s, sqlite3_extended_errcode(s->db));
         cbd_log(CBD_LOG_ERROR, "msg=\"sqlite step\" error=\"%s\"", sqlite3_errmsg(s->db));
         return -1;
     }
@@ -409,6 +429,19 @@ static int fsync_path(const char *path, int flags)
     return rc;
 }
 
+static void note_errno(cbd_store *s, int e)
+{
+    if (e == ENOSPC || e == EDQUOT) atomic_store(&s->full, 1);
+}
+
+static int fsync_tmp(cbd_store *s, const char *tmp_path)
+{
+    if (fsync_path(tmp_path, O_RDONLY) == 0) return 0;
+    note_errno(s, errno);
+    cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
+    return -1;
+}
+
 /* Moves the temp file to the blob of id (or drops it when the blob is
  * already there) and records the size. Caller holds the lock, so that a
  * delete (which checks references and unlinks under the lock) cannot slip
@@ -421,6 +454,7 @@ static int commit_locked(cbd_store *s, const char *tmp_path, const char *id, lon
     if (stat(path, &sb) == 0) {
         unlink(tmp_path); /* same content already there */
     } else if (rename(tmp_path, path)) {
+        note_errno(s, errno);
         cbd_log(CBD_LOG_ERROR, "msg=\"rename\" path=%s error=\"%s\"", path, strerror(errno));
         return -1;
     }
@@ -463,10 +497,7 @@ static void fsync_blob_dir(const cbd_store *s)
 
 int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, long long size)
 {
-    if (fsync_path(tmp_path, O_RDONLY)) {
-        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
-        return -1;
-    }
+    if (fsync_tmp(s, tmp_path)) return -1;
     lock(s);
     int rc = commit_locked(s, tmp_path, id, size);
     unlock(s);
@@ -479,10 +510,7 @@ int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_pat
                             const char *summary)
 {
     if (!is_object_table(table)) return -1;
-    if (fsync_path(tmp_path, O_RDONLY)) {
-        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
-        return -1;
-    }
+    if (fsync_tmp(s, tmp_path)) return -1;
     lock(s);
     int rc = commit_locked(s, tmp_path, id, size);
     if (rc == 0) rc = object_put_locked(s, table, id, ctype, summary);
@@ -550,37 +578,142 @@ static int any_row(cbd_store *s, const char *sql, const char *id, char by[72])
     return rc;
 }
 
-/* Drops a blob nothing refers to any more. Caller holds the lock. */
-static void drop_blob_if_unused(cbd_store *s, const char *id)
+static int blob_unused(cbd_store *s, const char *id)
 {
-    if (any_row(s,
-                "SELECT id FROM meshes WHERE id = ?1 UNION ALL "
-                "SELECT id FROM cages WHERE id = ?1 UNION ALL "
-                "SELECT id FROM bindings WHERE weights = ?1",
-                id, NULL) != 0)
-        return;
-    char path[1200];
-    cbd_store_blob_path(s, id, path, sizeof path);
-    unlink(path);
-    sqlite3_stmt *st = prep(s, "DELETE FROM blobs WHERE id = ?");
-    if (st) {
-        bind_text(st, 1, id);
-        exec_done(s, st);
-        sqlite3_finalize(st);
-    }
+    return any_row(s,
+                   "SELECT id FROM meshes WHERE id = ?1 UNION ALL "
+                   "SELECT id FROM cages WHERE id = ?1 UNION ALL "
+                   "SELECT id FROM bindings WHERE weights = ?1 LIMIT 1",
+                   id, NULL) == 0;
 }
 
-/* Deletes the row (sql binds id) and then the blob if nothing else uses it.
- * Called with the store lock held. Returns 0 or -1. */
-static int delete_row_then_blob(cbd_store *s, const char *sql, const char *id, const char *blob)
+static int exec_sql(cbd_store *s, const char *sql)
+{
+    int rc = sqlite3_exec(s->db, sql, NULL, NULL, NULL);
+    if (rc != SQLITE_OK) note_sqlite(s, sqlite3_extended_errcode(s->db));
+    return rc == SQLITE_OK ? 0 : -1;
+}
+
+/* One statement with id bound to ?1 that returns no rows. */
+static int exec_id(cbd_store *s, const char *sql, const char *id)
 {
     sqlite3_stmt *st = prep(s, sql);
     if (!st) return -1;
     bind_text(st, 1, id);
     int rc = exec_done(s, st);
     sqlite3_finalize(st);
-    if (rc == 0) drop_blob_if_unused(s, blob);
     return rc;
+}
+
+/* ---------------------------------------------------------------- space
+ *
+ * DIR/reserve holds s->reserve preallocated bytes. A delete on a disk that
+ * was found full unlinks it first, so the delete's own database writes
+ * (the WAL grows) have room and the delete frees the space it should;
+ * cbd_store_space_check puts the reserve back once the space is there. */
+
+static void reserve_path(const cbd_store *s, char *out, size_t cap)
+{
+    snprintf(out, cap, "%s/reserve", s->dir);
+}
+
+static void release_reserve(cbd_store *s)
+{
+    char path[1100];
+    reserve_path(s, path, sizeof path);
+    if (unlink(path) == 0)
+        cbd_log(CBD_LOG_WARN, "msg=\"disk full: reserve released\" bytes=%lld", s->reserve);
+}
+
+static long long free_bytes(const cbd_store *s)
+{
+    struct statvfs vfs;
+    if (statvfs(s->dir, &vfs)) return -1;
+    return (long long)vfs.f_bavail * (long long)vfs.f_frsize;
+}
+
+/* Space that must be free besides the reserve before it is made again. */
+#define SPACE_MARGIN (1ll << 20)
+
+void cbd_store_space_check(cbd_store *s)
+{
+    char path[1100];
+    struct stat sb;
+    reserve_path(s, path, sizeof path);
+    lock(s);
+    int have = stat(path, &sb) == 0 && sb.st_size >= s->reserve;
+    long long avail = free_bytes(s);
+    if (s->reserve > 0 && !have && avail >= 2 * s->reserve + SPACE_MARGIN) {
+        int fd = open(path, O_WRONLY | O_CREAT | O_CLOEXEC, 0600);
+        int e = fd < 0 ? errno : posix_fallocate(fd, 0, (off_t)s->reserve);
+        if (fd >= 0) close(fd);
+        if (e) {
+            unlink(path);
+            cbd_log(CBD_LOG_WARN, "msg=\"cannot make the reserve\" path=%s error=\"%s\"", path,
+                    strerror(e));
+        } else {
+            have = 1;
+            avail -= s->reserve;
+        }
+    }
+    if (atomic_load(&s->full) && (have || s->reserve == 0) && avail >= SPACE_MARGIN) {
+        atomic_store(&s->full, 0);
+        cbd_log(CBD_LOG_INFO, "msg=\"disk space is back\" free_bytes=%lld", avail);
+    }
+    unlock(s);
+}
+
+void cbd_store_set_reserve(cbd_store *s, long long bytes)
+{
+    s->reserve = bytes > 0 ? bytes : 0;
+    if (s->reserve == 0) {
+        char path[1100];
+        reserve_path(s, path, sizeof path);
+        unlink(path);
+    }
+    cbd_store_space_check(s);
+}
+
+int cbd_store_full(cbd_store *s)
+{
+    return atomic_load(&s->full);
+}
+
+void cbd_store_note_full(cbd_store *s, int err)
+{
+    note_errno(s, err);
+}
+
+/* Deletes the row (sql binds id) and, when nothing else uses the blob, the
+ * blob's row in one transaction, then unlinks the blob's file: a crash in
+ * between leaves a file no row names, which the collector removes, never
+ * a row without its file. Caller holds the lock. 0 or -1. */
+static int delete_once(cbd_store *s, const char *sql, const char *id, const char *blob)
+{
+    if (exec_sql(s, "BEGIN IMMEDIATE")) return -1;
+    int unused = 0;
+    if (exec_id(s, sql, id) || (unused = blob_unused(s, blob)) < 0 ||
+        (unused && exec_id(s, "DELETE FROM blobs WHERE id = ?1", blob)) ||
+        exec_sql(s, "COMMIT")) {
+        sqlite3_exec(s->db, "ROLLBACK", NULL, NULL, NULL);
+        return -1;
+    }
+    if (unused) {
+        char path[1200];
+        cbd_store_blob_path(s, blob, path, sizeof path);
+        unlink(path);
+    }
+    return 0;
+}
+
+/* delete_once, retried once without the reserve when the disk is full. */
+static int delete_row_then_blob(cbd_store *s, const char *sql, const char *id, const char *blob)
+{
+    if (atomic_load(&s->full)) release_reserve(s);
+    if (delete_once(s, sql, id, blob) == 0) return 0;
+    if (!atomic_load(&s->full)) return -1;
+    release_reserve(s);
+    return delete_once(s, sql, id, blob);
 }
 
 int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, char by[72])
@@ -614,6 +747,7 @@ int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, cha
     rc = delete_row_then_blob(s, sql, id, id);
 done:
     unlock(s);
+    if (rc == 0 && atomic_load(&s->full)) cbd_store_space_check(s);
     return rc;
 }
 
@@ -630,6 +764,7 @@ int cbd_store_binding_delete(cbd_store *s, const char *id)
     rc = delete_row_then_blob(s, "DELETE FROM bindings WHERE id = ?", id, weights);
 done:
     unlock(s);
+    if (rc == 0 && atomic_load(&s->full)) cbd_store_space_check(s);
     return rc;
 }
 
@@ -784,10 +919,7 @@ int cbd_store_binding_put(cbd_store *s, const cbd_binding_row *b)
 int cbd_store_commit_binding(cbd_store *s, const char *tmp_path, long long size,
                              const cbd_binding_row *b)
 {
-    if (fsync_path(tmp_path, O_RDONLY)) {
-        cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
-        return -1;
-    }
+    if (fsync_tmp(s, tmp_path)) return -1;
     lock(s);
     int rc = commit_locked(s, tmp_path, b->weights, size);
     if (rc == 0) rc = binding_put_locked(s, b);
@@ -969,16 +1101,22 @@ int cbd_store_job_delete(cbd_store *s, const char *id, char state[16])
         rc = 2;
         goto done;
     }
-    sqlite3_stmt *st = prep(s, "DELETE FROM jobs WHERE id = ?");
-    if (st) {
-        bind_text(st, 1, id);
-        rc = exec_done(s, st);
-        sqlite3_finalize(st);
+    if (atomic_load(&s->full)) release_reserve(s);
+    rc = exec_id(s, "DELETE FROM jobs WHERE id = ?1", id);
+    if (rc && atomic_load(&s->full)) {
+        release_reserve(s);
+        rc = exec_id(s, "DELETE FROM jobs WHERE id = ?1", id);
     }
 done:
     unlock(s);
     return rc;
 }
+
+/* What a job that was running through a second unclean exit records. */
+#define INTERRUPTED_TWICE                                                                  \
+    "interrupted twice: the daemon exited uncleanly (a crash, SIGKILL, the out-of-memory " \
+    "killer) twice while this job was running, so it is not run again; post the binding "  \
+    "again to retry it"
 
 int cbd_store_jobs_recover(cbd_store *s, char (**ids)[48], int *n)
 {
@@ -987,9 +1125,30 @@ int cbd_store_jobs_recover(cbd_store *s, char (**ids)[48], int *n)
     lock(s);
     int rc = -1, count = 0, cap = 16;
     char(*out)[48] = malloc((size_t)cap * sizeof *out);
-    sqlite3_stmt *st = prep(s, "UPDATE jobs SET state = 'queued', started = 0 WHERE state = "
-                               "'running'");
-    if (!out || !st || exec_done(s, st)) goto done;
+    /* A job still running in the store was running when the daemon died (a
+     * clean stop queues it again): counted, and failed at the second. One
+     * statement, so a crash during recovery counts nothing twice. */
+    sqlite3_stmt *st = prep(s, "SELECT id FROM jobs WHERE state = 'running' AND interrupts >= "
+                               "1");
+    if (!out || !st) goto done;
+    while (sqlite3_step(st) == SQLITE_ROW)
+        cbd_log(CBD_LOG_WARN, "msg=\"job failed: interrupted twice\" job=%s",
+                (const char *)sqlite3_column_text(st, 0));
+    sqlite3_finalize(st);
+    st = prep(s, "UPDATE jobs SET interrupts = interrupts + 1,"
+                 " state = CASE WHEN interrupts >= 1 THEN 'failed' ELSE 'queued' END,"
+                 " started = CASE WHEN interrupts >= 1 THEN started ELSE 0 END,"
+                 " finished = CASE WHEN interrupts >= 1 THEN ?1 ELSE finished END,"
+                 " failure = CASE WHEN interrupts >= 1 THEN ?2 ELSE failure END,"
+                 " result = CASE WHEN interrupts >= 1 THEN ?3 ELSE result END,"
+                 " message = CASE WHEN interrupts >= 1 THEN ?4 ELSE message END"
+                 " WHERE state = 'running'");
+    if (!st) goto done;
+    sqlite3_bind_double(st, 1, cbd_now());
+    sqlite3_bind_int(st, 2, (int)CBD_JOB_INTERRUPTED);
+    sqlite3_bind_int(st, 3, (int)CB_ERR_INTERNAL);
+    bind_text(st, 4, INTERRUPTED_TWICE);
+    if (exec_done(s, st)) goto done;
     sqlite3_finalize(st);
     st = prep(s, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
     if (!st) goto done;
@@ -1014,6 +1173,147 @@ done:
     sqlite3_finalize(st);
     unlock(s);
     free(out);
+    return rc;
+}
+
+int cbd_store_job_interrupts(cbd_store *s, const char *id)
+{
+    char v[72] = "";
+    lock(s);
+    int r = any_row(s, "SELECT interrupts FROM jobs WHERE id = ?", id, v);
+    unlock(s);
+    return r == 1 ? atoi(v) : -1;
+}
+
+/* ------------------------------------------------------------ retention */
+
+long long cbd_store_expire_jobs(cbd_store *s, double before)
+{
+    lock(s);
+    long long n = -1;
+    sqlite3_stmt *st = prep(s, "DELETE FROM jobs WHERE state IN ('succeeded', 'failed',"
+                               " 'canceled') AND finished > 0 AND finished < ?");
+    if (st) {
+        sqlite3_bind_double(st, 1, before);
+        if (exec_done(s, st) == 0) n = sqlite3_changes(s->db);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return n;
+}
+
+void cbd_store_binding_touch(cbd_store *s, const char *id)
+{
+    double now = cbd_now();
+    lock(s);
+    /* At most one write a minute per binding: reads stay reads. */
+    sqlite3_stmt *st = prep(s, "UPDATE bindings SET used = ?1 WHERE id = ?2 AND"
+                               " COALESCE(used, created, 0) < ?1 - 60");
+    if (st) {
+        sqlite3_bind_double(st, 1, now);
+        bind_text(st, 2, id);
+        sqlite3_step(st);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+}
+
+int cbd_store_bindings_unused(cbd_store *s, double before, int limit, char (**ids)[72], int *n)
+{
+    *ids = NULL;
+    *n = 0;
+    char(*out)[72] = calloc((size_t)limit, sizeof *out);
+    if (!out) return -1;
+    lock(s);
+    int rc = -1, count = 0;
+    sqlite3_stmt *st = prep(s, "SELECT id FROM bindings WHERE COALESCE(used, created, 0) < ?"
+                               " ORDER BY COALESCE(used, created, 0) LIMIT ?");
+    if (st) {
+        sqlite3_bind_double(st, 1, before);
+        sqlite3_bind_int(st, 2, limit);
+        int r;
+        while ((r = sqlite3_step(st)) == SQLITE_ROW && count < limit)
+            col_copy(st, 0, out[count++], 72);
+        rc = r == SQLITE_DONE || r == SQLITE_ROW ? 0 : -1;
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    if (rc) {
+        free(out);
+        return -1;
+    }
+    *ids = out;
+    *n = count;
+    return 0;
+}
+
+/* ------------------------------------------------------------ collector */
+
+static int is_blob_name(const char *name)
+{
+    size_t n = 0;
+    for (; name[n]; n++)
+        if (!((name[n] >= '0' && name[n] <= '9') || (name[n] >= 'a' && name[n] <= 'f')))
+            return 0;
+    return n == 64;
+}
+
+int cbd_store_collect(cbd_store *s, cbd_collect_stats *out)
+{
+    char dir[1200], id[80], path[1200];
+    memset(out, 0, sizeof *out);
+    snprintf(dir, sizeof dir, "%s/blobs/sha256", s->dir);
+    /* The listing is read without the lock; each blob is then judged and
+     * removed under it, where every commit puts a blob and the rows that
+     * name it in one step: a blob found unused there is unused. */
+    DIR *d = opendir(dir);
+    if (!d) return -1;
+    size_t n = 0, cap = 0;
+    char(*names)[65] = NULL;
+    struct dirent *e;
+    int rc = 0;
+    while ((e = readdir(d))) {
+        if (!is_blob_name(e->d_name)) continue;
+        if (n == cap) {
+            size_t nc = cap ? 2 * cap : 256;
+            char(*bigger)[65] = realloc(names, nc * sizeof *names);
+            if (!bigger) {
+                rc = -1;
+                break;
+            }
+            names = bigger;
+            cap = nc;
+        }
+        memcpy(names[n++], e->d_name, 65);
+    }
+    closedir(d);
+    for (size_t i = 0; rc == 0 && i < n; i++) {
+        snprintf(id, sizeof id, "sha256:%s", names[i]);
+        out->blobs++;
+        lock(s);
+        if (blob_unused(s, id)) {
+            struct stat sb;
+            cbd_store_blob_path(s, id, path, sizeof path);
+            long long size = stat(path, &sb) == 0 ? (long long)sb.st_size : 0;
+            if (exec_id(s, "DELETE FROM blobs WHERE id = ?1", id) == 0 && unlink(path) == 0) {
+                out->removed++;
+                out->bytes_freed += size;
+            }
+        }
+        unlock(s);
+    }
+    free(names);
+    /* Rows of blobs whose file is gone and that nothing names. */
+    lock(s);
+    sqlite3_stmt *st = prep(s, "DELETE FROM blobs WHERE id NOT IN (SELECT id FROM meshes)"
+                               " AND id NOT IN (SELECT id FROM cages)"
+                               " AND id NOT IN (SELECT weights FROM bindings)");
+    if (st) {
+        if (exec_done(s, st) == 0) out->rows_removed = sqlite3_changes(s->db);
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    if (out->removed) cbd_store_space_check(s);
     return rc;
 }
 
