@@ -67,8 +67,9 @@ static void reply_store_failed(cbd_request *rq, cbd_reply *rp, const char *what)
 /* A use of a binding, for --retain-bindings (no write when it is off). */
 static void touch_binding(cbd_request *rq, const char *id)
 {
-    if (cbd_server_config(rq->srv)->retain_bindings > 0)
-        cbd_store_binding_touch(cbd_server_store(rq->srv), id);
+    /* A quarter of the retention (at most a minute) between two writes. */
+    double keep = cbd_server_config(rq->srv)->retain_bindings;
+    if (keep > 0) cbd_store_binding_touch(cbd_server_store(rq->srv), id, fmin(60, keep / 4));
 }
 
 static int valid_id(const char *id)

@@ -245,8 +245,12 @@ int cbd_store_job_interrupts(cbd_store *s, const char *id);
  * seconds) are deleted: their count, or -1. */
 long long cbd_store_expire_jobs(cbd_store *s, double before);
 /* Records a use of a binding (weights read, deform) for --retain-bindings;
- * written at most once a minute per binding. */
-void cbd_store_binding_touch(cbd_store *s, const char *id);
+ * written only when the last one is more than gap seconds old, so that
+ * reads mostly stay reads. */
+void cbd_store_binding_touch(cbd_store *s, const char *id, double gap);
+/* PRAGMA synchronous of the store's connection (2: FULL, so that an
+ * acknowledged write survives a power loss in WAL mode); -1 on error. */
+int cbd_store_synchronous(cbd_store *s);
 /* Up to limit bindings last used (or made) before `before`, oldest first:
  * *ids malloc'ed. 0 or -1. */
 int cbd_store_bindings_unused(cbd_store *s, double before, int limit, char (**ids)[72], int *n);

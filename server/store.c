@@ -1176,6 +1176,17 @@ done:
     return rc;
 }
 
+int cbd_store_synchronous(cbd_store *s)
+{
+    lock(s);
+    int v = -1;
+    sqlite3_stmt *st = prep(s, "PRAGMA synchronous");
+    if (st && sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int(st, 0);
+    sqlite3_finalize(st);
+    unlock(s);
+    return v;
+}
+
 int cbd_store_job_interrupts(cbd_store *s, const char *id)
 {
     char v[72] = "";
@@ -1202,16 +1213,16 @@ long long cbd_store_expire_jobs(cbd_store *s, double before)
     return n;
 }
 
-void cbd_store_binding_touch(cbd_store *s, const char *id)
+void cbd_store_binding_touch(cbd_store *s, const char *id, double gap)
 {
     double now = cbd_now();
     lock(s);
-    /* At most one write a minute per binding: reads stay reads. */
     sqlite3_stmt *st = prep(s, "UPDATE bindings SET used = ?1 WHERE id = ?2 AND"
-                               " COALESCE(used, created, 0) < ?1 - 60");
+                               " COALESCE(used, created, 0) < ?1 - ?3");
     if (st) {
         sqlite3_bind_double(st, 1, now);
         bind_text(st, 2, id);
+        sqlite3_bind_double(st, 3, gap);
         sqlite3_step(st);
         sqlite3_finalize(st);
     }
