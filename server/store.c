@@ -643,7 +643,7 @@ void cbd_store_space_check(cbd_store *s)
     lock(s);
     int have = stat(path, &sb) == 0 && sb.st_size >= s->reserve;
     long long avail = free_bytes(s);
-    if (s->reserve > 0 && !have && avail >= 2 * s->reserve + SPACE_MARGIN) {
+    if (s->reserve > 0 && !have && avail >= s->reserve + SPACE_MARGIN) {
         int fd = open(path, O_WRONLY | O_CREAT | O_CLOEXEC, 0600);
         int e = fd < 0 ? errno : posix_fallocate(fd, 0, (off_t)s->reserve);
         if (fd >= 0) close(fd);
