@@ -304,8 +304,8 @@ static void the_collector_deletes_orphan_blobs_and_keeps_named_ones(void **state
 
 typedef struct race {
     cbd_store *st;
-    atomic_int done;
-    int passes, failures;
+    atomic_int done, failures;
+    int passes;
 } race;
 
 #define RACE_ROUNDS 400
@@ -321,7 +321,8 @@ static int commit_bytes(cbd_store *st, const char *text, char id[80], const char
     close(fd);
     sha256_id(text, n, id);
     if (bad) return -1;
-    if (!binding) return cbd_store_commit_object(st, "meshes", tmp, id, (long long)n, "x", "{}");
+    if (!binding)
+        return cbd_store_commit_object(st, "meshes", tmp, id, (long long)n, "x", "{}");
     cbd_binding_row b;
     memset(&b, 0, sizeof b);
     snprintf(b.id, sizeof b.id, "%s", binding);
@@ -338,11 +339,11 @@ static void *race_uploads(void *p)
     char text[64], id[80], binding[80];
     for (int i = 0; i < RACE_ROUNDS; i++) {
         snprintf(text, sizeof text, "mesh %d", i % RACE_CONTENTS);
-        r->failures += commit_bytes(r->st, text, id, NULL) != 0;
+        atomic_fetch_add(&r->failures, commit_bytes(r->st, text, id, NULL) != 0);
         /* Weights of two bindings share content, and meshes' too. */
         snprintf(text, sizeof text, "%s %d", i % 3 ? "weights" : "mesh", i % RACE_CONTENTS);
         snprintf(binding, sizeof binding, "sha256:binding-%d", i % (2 * RACE_CONTENTS));
-        r->failures += commit_bytes(r->st, text, id, binding) != 0;
+        atomic_fetch_add(&r->failures, commit_bytes(r->st, text, id, binding) != 0);
     }
     return NULL;
 }
@@ -366,7 +367,8 @@ static void *race_deletes(void *p)
         cbd_store_blob_path(r->st, id, path, sizeof path);
         int fd = open(path, O_WRONLY | O_CREAT, 0644);
         if (fd >= 0) {
-            r->failures += write(fd, text, strlen(text)) != (ssize_t)strlen(text);
+            atomic_fetch_add(&r->failures,
+                             write(fd, text, strlen(text)) != (ssize_t)strlen(text));
             close(fd);
         }
     }
@@ -378,7 +380,7 @@ static void *race_collector(void *p)
     race *r = p;
     cbd_collect_stats cs;
     while (!atomic_load(&r->done) && r->passes < 100000) {
-        r->failures += cbd_store_collect(r->st, &cs) != 0;
+        atomic_fetch_add(&r->failures, cbd_store_collect(r->st, &cs) != 0);
         r->passes++;
     }
     return NULL;
@@ -406,8 +408,8 @@ static int check_rows(cbd_store *st, char (*named)[80], int cap)
                 cbd_binding_row_free(&b);
             }
             cbd_store_blob_path(st, blob, path, sizeof path);
-            if (file_id(path, got)) fail_msg("%s %s: its blob %s is missing", tables[t],
-                                             items[i].id, blob);
+            if (file_id(path, got))
+                fail_msg("%s %s: its blob %s is missing", tables[t], items[i].id, blob);
             assert_string_equal(got, blob);
             if (n < cap) snprintf(named[n++], 80, "%s", blob);
         }
@@ -433,7 +435,7 @@ static void the_collector_racing_uploads_binds_and_deletes_never_takes_a_blob_in
     pthread_join(del, NULL);
     atomic_store(&r.done, 1);
     pthread_join(col, NULL);
-    assert_int_equal(r.failures, 0);
+    assert_int_equal(atomic_load(&r.failures), 0);
     assert_true(r.passes > 0);
     static char named[4 * RACE_CONTENTS + 8][80];
     check_rows(r.st, named, 4 * RACE_CONTENTS + 8);
