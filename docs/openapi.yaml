@@ -213,6 +213,7 @@ paths:
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
     get:
       operationId: listMeshes
       summary: Meshes in upload order, paginated.
@@ -270,6 +271,7 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
   /v1/meshes/{id}/geometry:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -311,6 +313,7 @@ paths:
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
     get:
       operationId: listCages
       summary: Cages in upload order, paginated.
@@ -363,6 +366,7 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
   /v1/cages/{id}/geometry:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -502,6 +506,7 @@ paths:
         "204": {description: Deleted}
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
   /v1/bindings/{id}/sidecar:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -684,6 +689,7 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
   /v1/jobs/{id}:cancel:
     parameters:
       - {$ref: "#/components/parameters/jobId"}
@@ -762,6 +768,13 @@ components:
   responses:
     Problem:
       description: RFC 9457 problem
+      content:
+        application/problem+json: {schema: {$ref: "#/components/schemas/Problem"}}
+    InsufficientStorage:
+      description: |
+        The data directory's disk is full (insufficient-storage). DELETE
+        of meshes, cages or bindings frees space (the disk reserve,
+        --reserve, is released for it); writes work again without a restart.
       content:
         application/problem+json: {schema: {$ref: "#/components/schemas/Problem"}}
     MeshCreated:
@@ -968,7 +981,15 @@ components:
         started: {type: [string, "null"], format: date-time}
         finished: {type: [string, "null"], format: date-time}
         device: {type: [string, "null"]}
-        error: {oneOf: [{$ref: "#/components/schemas/Problem"}, {type: "null"}]}
+        error:
+          description: |
+            Why a failed job failed, a problem whose type is one of
+            mesh-unreadable, cage-unreadable (422), bind-failed (422, 500,
+            507), store-failed (500), insufficient-storage (507: the disk
+            filled while the weights were written) or interrupted (500: the
+            job was running through two unclean exits of the daemon, a crash
+            or SIGKILL, and is not run again; post the binding again).
+          oneOf: [{$ref: "#/components/schemas/Problem"}, {type: "null"}]
         cancel_requested: {type: boolean}
         binding: {type: [string, "null"]}
     Binding:
