@@ -655,7 +655,9 @@ static void h_cancel_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     int r = cbd_jobs_cancel(cbd_server_jobs(rq->srv), rq->params[0]);
     cbd_job_row j;
     int have = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
-    if (r < 0 || have != 1) {
+    if (r < 0 && have == 1) {
+        reply_store_failed(rq, rp, "cannot cancel the job");
+    } else if (r < 0 || have != 1) {
         cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
                           "no job with id %s", rq->params[0]);
     } else if (r == 2) {

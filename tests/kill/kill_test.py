@@ -335,6 +335,10 @@ def main():
                     break
                 time.sleep(0.1)
         phases[2] = time.monotonic() - t3
+        no_binding = [j for j, o in states.items() if o.get("state") == "succeeded" and
+                      request(d.port, "GET", "/v1/bindings/%s" % o.get("binding"))[0] != 200]
+        chk.check("every succeeded job's binding is stored", not no_binding,
+                  " ".join(no_binding[:3]))
         blobs_checked += chk.consistent(load, "the end")
         d.kill(signal.SIGTERM)
         # Once more through a start and its collection.
