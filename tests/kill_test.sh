@@ -11,6 +11,11 @@ if [ ! -x "$BUILD/cagebindd" ]; then
     echo "kill: 0 passed, 1 failed"
     exit 1
 fi
+if [ ! -x /usr/bin/python3 ]; then
+    echo "kill: /usr/bin/python3 is missing (Debian's python3)"
+    echo "kill: 0 passed, 1 failed"
+    exit 1
+fi
 timeout -k 5 150 /usr/bin/python3 "$(dirname "$0")/kill/kill_test.py" "$BUILD" "$@"
 rc=$?
 if [ "$rc" -eq 124 ] || [ "$rc" -eq 137 ]; then

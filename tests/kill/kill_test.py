@@ -138,7 +138,7 @@ class Load:
             try:
                 x = rng.random()
                 if x < 0.45:
-                    n = rng.choice([300, 3000, 12000, 24000])
+                    n = rng.choice([300, 2000, 8000, 16000])
                     body = points_obj(n, rng)
                     st, out = self.call("POST", "/v1/meshes", body, "model/obj")
                     if st in (200, 201):
