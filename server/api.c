@@ -51,6 +51,27 @@ static void reply_not_modified(cbd_reply *rp, const char *etag)
     cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", etag);
 }
 
+/* A store write that failed: 507 when the data directory's disk was found
+ * full (cbd_store_full), else 500. */
+static void reply_store_failed(cbd_request *rq, cbd_reply *rp, const char *what)
+{
+    if (cbd_store_full(cbd_server_store(rq->srv)))
+        cbd_reply_problem(rp, rq, 507, "insufficient-storage",
+                          "%s: the data directory's disk is full; DELETE meshes, cages or "
+                          "bindings to free space",
+                          what);
+    else
+        cbd_reply_problem(rp, rq, 500, "store-failed", "%s", what);
+}
+
+/* A use of a binding, for --retain-bindings (no write when it is off). */
+static void touch_binding(cbd_request *rq, const char *id)
+{
+    /* A quarter of the retention (at most a minute) between two writes. */
+    double keep = cbd_server_config(rq->srv)->retain_bindings;
+    if (keep > 0) cbd_store_binding_touch(cbd_server_store(rq->srv), id, fmin(60, keep / 4));
+}
+
 static int valid_id(const char *id)
 {
     if (strncmp(id, "sha256:", 7) != 0 || strlen(id) != 71) return 0;
@@ -345,7 +366,7 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
     if (!s || cbd_store_commit_object(store, table, rq->body_path, rq->body_id, rq->body_size,
                                       ctype, s)) {
         free(s);
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot store the %s", kind);
+        reply_store_failed(rq, rp, is_cage ? "cannot store the cage" : "cannot store the mesh");
         goto cleanup;
     }
     rq->body_path[0] = 0; /* renamed into the store */
@@ -531,7 +552,7 @@ static void delete_object(cbd_request *rq, cbd_reply *rp, int is_cage)
                           "bindings or unfinished jobs use it",
                           is_cage ? "cage" : "mesh", id, by);
     else
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete %s", id);
+        reply_store_failed(rq, rp, "cannot delete it");
 }
 
 static void h_delete_mesh(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
@@ -638,7 +659,9 @@ static void h_cancel_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     int r = cbd_jobs_cancel(cbd_server_jobs(rq->srv), rq->params[0]);
     cbd_job_row j;
     int have = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
-    if (r < 0 || have != 1) {
+    if (r < 0 && have == 1) {
+        reply_store_failed(rq, rp, "cannot cancel the job");
+    } else if (r < 0 || have != 1) {
         cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
                           "no job with id %s", rq->params[0]);
     } else if (r == 2) {
@@ -676,7 +699,7 @@ static void h_delete_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                           "delete it once it is canceled",
                           id, state, id);
     else
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete job %s", id);
+        reply_store_failed(rq, rp, "cannot delete the job");
 }
 
 static void h_list_jobs(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
@@ -1036,7 +1059,7 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     case CBD_SUBMIT_REFUSED:
         cbd_reply_problem(rp, rq, adm.status, adm.slug, "%s", adm.detail);
         break;
-    default: cbd_reply_problem(rp, rq, 500, "store-failed", "cannot create the job");
+    default: reply_store_failed(rq, rp, "cannot create the job");
     }
 cleanup:
     cbd_job_row_free(&job);
@@ -1232,7 +1255,7 @@ static void h_delete_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     else if (r == 1)
         cbd_reply_problem(rp, rq, 404, "not-found", "no binding with id %s", id);
     else
-        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot delete binding %s", id);
+        reply_store_failed(rq, rp, "cannot delete the binding");
 }
 
 /* Streams the weights: the stored rows (f64, or f32 for an fp32 binding),
@@ -1481,6 +1504,7 @@ static void h_get_weights(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                           b.id);
         goto cleanup;
     }
+    touch_binding(rq, b.id);
     w->data_off = b.data_offset;
     w->npoints = (size_t)b.npoints;
     w->nsrc = (size_t)b.ncols;
@@ -1997,6 +2021,7 @@ static void h_deform(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     }
     wload_ctx wl = {store, &b, method};
     int hit = 0;
+    touch_binding(rq, b.id);
     went = cbd_wcache_acquire(cbd_server_wcache(rq->srv), b.id, b.weights, wload, &wl, &hit);
     if (!went) {
         cbd_reply_problem(rp, rq, 500, "store-failed",
