@@ -51,6 +51,48 @@ static void reply_not_modified(cbd_reply *rp, const char *etag)
     cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", etag);
 }
 
+/* 1 when the request's tenant may see kind/id ("mesh", "cage",
+ * "binding"): its own, or anything for an admin; 0 not, -1 error. Callers
+ * answer 0 exactly as for an id that does not exist. */
+static int visible(const cbd_request *rq, const char *kind, const char *id)
+{
+    if (rq->tenant.admin) return 1;
+    return cbd_store_owns(cbd_server_store(rq->srv), kind, id, rq->tenant.name);
+}
+
+/* The same for a job, by the tenant that submitted it. */
+static int job_visible(const cbd_request *rq, const cbd_job_row *j)
+{
+    return rq->tenant.admin || strcmp(j->tenant, rq->tenant.name) == 0;
+}
+
+static const char *detail_text(json_t *o)
+{
+    const char *d = json_string_value(json_object_get(o, "detail"));
+    return d ? d : "";
+}
+
+/* 0 when the tenant may take `more` bytes besides what it references now
+ * (no quota, or within it); else -1 with the 507 in rp. */
+static int bytes_quota(cbd_request *rq, cbd_reply *rp, double more, const char *what)
+{
+    const cbd_tenant *t = &rq->tenant;
+    if (t->quota_bytes <= 0) return 0;
+    cbd_usage u;
+    if (cbd_store_usage(cbd_server_store(rq->srv), t->name, &u)) {
+        cbd_reply_problem(rp, rq, 500, "store-failed", "cannot read the usage of '%s'",
+                          t->name);
+        return -1;
+    }
+    if ((double)u.bytes + more <= (double)t->quota_bytes) return 0;
+    cbd_reply_problem(rp, rq, 507, "quota-exceeded",
+                      "tenant '%s' references %lld bytes; %s of %.0f bytes would exceed its "
+                      "quota of %lld bytes (quota_bytes; free some with DELETE, see GET "
+                      "/v1/usage)",
+                      t->name, u.bytes, what, more, t->quota_bytes);
+    return -1;
+}
+
 static int valid_id(const char *id)
 {
     if (strncmp(id, "sha256:", 7) != 0 || strlen(id) != 71) return 0;
@@ -183,6 +225,12 @@ static void h_readyz(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     json_t *o = json_pack("{s:s, s:b, s:s, s:b}", "status", "ready", "ready", 1, "engine",
                           es.engine, "fallback", es.fallback);
     if (o && es.fallback) json_object_set_new(o, "fallback_reason", json_string(es.reason));
+    const char *auth = cbd_server_auth_mode(rq->srv);
+    if (o) json_object_set_new(o, "auth", json_string(auth));
+    if (o && strcmp(auth, "insecure") == 0)
+        json_object_set_new(o, "warning",
+                            json_string("authentication is off (--insecure-no-auth): every "
+                                        "client that reaches this address is admin"));
     reply_json(rp, 200, o);
 }
 
@@ -208,6 +256,58 @@ static void h_openapi(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
         return;
     }
     reply_text(rp, 200, "application/yaml", doc);
+}
+
+static json_t *usage_json(const cbd_usage *u, const cbd_tenant *t)
+{
+    return json_pack("{s:s, s:s, s:I, s:I, s:I, s:I, s:I, s:I}", "tenant", u->tenant, "role",
+                     t && t->admin ? "admin" : "user", "bytes", (json_int_t)u->bytes, "objects",
+                     (json_int_t)u->objects, "jobs_queued", (json_int_t)u->queued,
+                     "jobs_running", (json_int_t)u->running, "quota_bytes",
+                     (json_int_t)(t ? t->quota_bytes : 0), "quota_jobs",
+                     (json_int_t)(t ? t->quota_jobs : 0));
+}
+
+/* GET /v1/usage: what each tenant references and runs (an admin: every
+ * tenant of the token file and of the store; a user: itself). */
+static void h_usage(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
+{
+    (void)eng;
+    cbd_store *store = cbd_server_store(rq->srv);
+    json_t *arr = json_array();
+    char(*names)[64] = NULL;
+    int n = 0;
+    cbd_tokens *tok = rq->tenant.admin ? cbd_server_tokens(rq->srv) : NULL;
+    if (rq->tenant.admin && cbd_store_tenants(store, &names, &n)) goto fail;
+    /* The token file's tenants, then those only the store knows (tokens
+     * revoked, or data from before --tokens), each once. */
+    size_t nt = rq->tenant.admin ? cbd_tokens_count(tok) : 1;
+    for (size_t i = 0; i < nt + (size_t)n; i++) {
+        const cbd_tenant *t = rq->tenant.admin ? cbd_tokens_at(tok, i) : &rq->tenant;
+        const char *name = i < nt ? t->name : names[i - nt];
+        int dup = 0;
+        for (size_t k = 0; i >= nt && k < nt; k++)
+            dup |= strcmp(cbd_tokens_at(tok, k)->name, name) == 0;
+        if (dup) continue;
+        cbd_tenant none;
+        if (i >= nt) {
+            memset(&none, 0, sizeof none);
+            none.admin = strcmp(name, CBD_ADMIN_TENANT) == 0;
+            t = &none;
+        }
+        cbd_usage u;
+        if (cbd_store_usage(store, name, &u)) goto fail;
+        json_array_append_new(arr, usage_json(&u, t));
+    }
+    cbd_tokens_free(tok);
+    free(names);
+    reply_json(rp, 200, json_pack("{s:o}", "tenants", arr));
+    return;
+fail:
+    cbd_tokens_free(tok);
+    free(names);
+    json_decref(arr);
+    cbd_reply_problem(rp, rq, 500, "store-failed", "cannot read the usage");
 }
 
 static void h_devices(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
@@ -248,16 +348,26 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
         return;
     }
     int have = cbd_store_object_get(store, table, rq->body_id, &summary, NULL);
+    int mine = have == 1 ? visible(rq, kind, rq->body_id) : 0;
+    if (have == 1 && mine == 0 && bytes_quota(rq, rp, (double)rq->body_size, "this upload"))
+        goto cleanup;
+    int added = 0;
+    /* Content another tenant stored is this one's from now on, answered
+     * as new (201): nothing tells that it was there. */
+    if (have == 1 && mine >= 0)
+        have = cbd_store_claim(store, kind, rq->body_id, rq->tenant.name, &added);
     if (have == 1) {
-        cbd_reply_body(rp, 200, JSON_TYPE, summary, strlen(summary));
+        cbd_reply_body(rp, added ? 201 : 200, JSON_TYPE, summary, strlen(summary));
+        summary = NULL;
         cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/%s/%s", table, rq->body_id);
         cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", rq->body_id);
         return;
     }
-    if (have < 0 || cbd_map_file(rq->body_path, &data, &size)) {
+    if (have < 0 || mine < 0 || cbd_map_file(rq->body_path, &data, &size)) {
         cbd_reply_problem(rp, rq, 500, "store-failed", "cannot read the stored upload");
-        return;
+        goto cleanup;
     }
+    if (bytes_quota(rq, rp, (double)rq->body_size, "this upload")) goto cleanup;
     if (fmt == CB_FMT_AUTO) fmt = cb_format_detect(data, size);
     if (fmt == CB_FMT_AUTO) {
         cbd_reply_problem(rp, rq, 415, "unsupported-format",
@@ -338,8 +448,8 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
         json_decref(report);
     char *s = o ? json_dumps(o, JSON_COMPACT) : NULL;
     json_decref(o);
-    if (!s || cbd_store_commit_object(store, table, rq->body_path, rq->body_id, rq->body_size,
-                                      ctype, s)) {
+    if (!s || cbd_store_commit_object_for(store, table, rq->body_path, rq->body_id,
+                                          rq->body_size, ctype, s, rq->tenant.name)) {
         free(s);
         cbd_reply_problem(rp, rq, 500, "store-failed", "cannot store the %s", kind);
         goto cleanup;
@@ -375,9 +485,9 @@ static void get_object(cbd_request *rq, cbd_reply *rp, int is_cage)
     const char *table = is_cage ? "cages" : "meshes";
     const char *id = rq->params[0];
     char *summary = NULL, *ctype = NULL;
-    int have = valid_id(id) ? cbd_store_object_get(cbd_server_store(rq->srv), table, id,
-                                                   &summary, &ctype)
-                            : 0;
+    int have = valid_id(id) ? visible(rq, is_cage ? "cage" : "mesh", id) : 0;
+    if (have == 1)
+        have = cbd_store_object_get(cbd_server_store(rq->srv), table, id, &summary, &ctype);
     if (have <= 0) {
         cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
                           "no %s with id %s", is_cage ? "cage" : "mesh", id);
@@ -451,9 +561,9 @@ static void get_geometry(cbd_request *rq, cbd_reply *rp, int is_cage)
     cb_error err;
     memset(&m, 0, sizeof m);
     memset(&err, 0, sizeof err);
-    int have = valid_id(id) ? cbd_store_object_get(store, is_cage ? "cages" : "meshes", id,
-                                                   &summary, NULL)
-                            : 0;
+    int have = valid_id(id) ? visible(rq, kind, id) : 0;
+    if (have == 1)
+        have = cbd_store_object_get(store, is_cage ? "cages" : "meshes", id, &summary, NULL);
     free(summary);
     if (have <= 0) {
         cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
@@ -513,9 +623,12 @@ static void delete_object(cbd_request *rq, cbd_reply *rp, int is_cage)
 {
     char by[72] = "";
     const char *id = rq->params[0];
-    int r = valid_id(id) ? cbd_store_object_delete(cbd_server_store(rq->srv),
-                                                   is_cage ? "cages" : "meshes", id, by)
-                         : 1;
+    int r = !valid_id(id) ? 1
+            : rq->tenant.admin
+                ? cbd_store_object_delete(cbd_server_store(rq->srv),
+                                          is_cage ? "cages" : "meshes", id, by)
+                : cbd_store_release(cbd_server_store(rq->srv), is_cage ? "cage" : "mesh", id,
+                                    rq->tenant.name, by, NULL);
     if (r == 0)
         cbd_reply_body(rp, 204, "", NULL, 0);
     else if (r == 1)
@@ -546,7 +659,12 @@ static void list_objects(cbd_request *rq, cbd_reply *rp, const char *table)
 {
     long limit;
     if (parse_limit(rq, rp, &limit)) return;
-    cbd_list_query q = {cbd_query(rq, "after"), (int)limit, NULL, NULL, NULL};
+    cbd_list_query q = {cbd_query(rq, "after"),
+                        (int)limit,
+                        NULL,
+                        NULL,
+                        NULL,
+                        rq->tenant.admin ? NULL : rq->tenant.name};
     list_reply(rq, rp, table, &q);
 }
 
@@ -613,6 +731,7 @@ static void h_get_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     (void)eng;
     cbd_job_row j;
     int r = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
+    if (r == 1 && !job_visible(rq, &j)) r = 0;
     if (r != 1) {
         cbd_reply_problem(rp, rq, r < 0 ? 500 : 404, r < 0 ? "store-failed" : "not-found",
                           "no job with id %s", rq->params[0]);
@@ -631,9 +750,14 @@ static void h_get_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
 static void h_cancel_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
 {
     (void)eng;
-    int r = cbd_jobs_cancel(cbd_server_jobs(rq->srv), rq->params[0]);
     cbd_job_row j;
     int have = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
+    if (have == 1 && !job_visible(rq, &j)) have = 0;
+    int r = have == 1 ? cbd_jobs_cancel(cbd_server_jobs(rq->srv), rq->params[0]) : -1;
+    if (r >= 0) {
+        cbd_job_row_free(&j);
+        have = cbd_store_job_get(cbd_server_store(rq->srv), rq->params[0], &j);
+    }
     if (r < 0 || have != 1) {
         cbd_reply_problem(rp, rq, have < 0 ? 500 : 404, have < 0 ? "store-failed" : "not-found",
                           "no job with id %s", rq->params[0]);
@@ -661,7 +785,14 @@ static void h_delete_job(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     (void)eng;
     char state[16];
     const char *id = rq->params[0];
-    int r = cbd_store_job_delete(cbd_server_store(rq->srv), id, state);
+    cbd_job_row j;
+    int r = cbd_store_job_get(cbd_server_store(rq->srv), id, &j);
+    if (r == 1 && !job_visible(rq, &j)) r = 0;
+    cbd_job_row_free(&j);
+    if (r == 1)
+        r = cbd_store_job_delete(cbd_server_store(rq->srv), id, state);
+    else
+        r = r == 0 ? 1 : -1;
     if (r == 0)
         cbd_reply_body(rp, 204, "", NULL, 0);
     else if (r == 1)
@@ -685,6 +816,7 @@ static void h_list_jobs(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     if (after) {
         cbd_job_row a;
         int have = cbd_store_job_get(store, after, &a);
+        if (have == 1 && !job_visible(rq, &a)) have = 0;
         cbd_job_row_free(&a);
         if (have != 1) {
             cbd_reply_problem(rp, rq, 400, "bad-parameter", "after=%s: no such job", after);
@@ -693,7 +825,8 @@ static void h_list_jobs(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     }
     cbd_job_row *rows;
     int n, more;
-    if (cbd_store_job_list(store, after, (int)limit, &rows, &n, &more)) {
+    if (cbd_store_job_list_of(store, rq->tenant.admin ? NULL : rq->tenant.name, after,
+                              (int)limit, &rows, &n, &more)) {
         free(rows);
         cbd_reply_problem(rp, rq, 500, "store-failed", "cannot list jobs");
         return;
@@ -794,6 +927,7 @@ typedef struct admission {
     int status;
     const char *slug;
     char detail[400];
+    double bytes; /* of the weights; -1 unknown */
 } admission;
 
 static void admit_bind(cbd_request *rq, cbd_store *store, cb_method m, const char *precision,
@@ -805,6 +939,7 @@ static void admit_bind(cbd_request *rq, cbd_store *store, cb_method m, const cha
     cb_error err;
     cb_method_params mp;
     memset(adm, 0, sizeof *adm);
+    adm->bytes = -1;
     memset(&cage, 0, sizeof cage);
     memset(&err, 0, sizeof err);
     /* The cage as the job will read it: validated, so its counts are the
@@ -813,6 +948,7 @@ static void admit_bind(cbd_request *rq, cbd_store *store, cb_method m, const cha
     size_t ncols = cage.nverts + (m == CB_METHOD_GREEN ? cage.ntris : 0);
     double esize = strcmp(precision, "fp32") == 0 ? 4 : 8;
     double bytes = (double)npoints * (double)ncols * esize;
+    adm->bytes = bytes;
     struct statvfs vfs;
     double avail = statvfs(cfg->data_dir, &vfs) == 0
                        ? (double)vfs.f_bavail * (double)vfs.f_frsize
@@ -955,9 +1091,9 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     long long npoints = -1;
     for (int i = 0; i < 2; i++) {
         char *summary = NULL;
-        int have = valid_id(ids[i]) ? cbd_store_object_get(store, i ? "cages" : "meshes",
-                                                           ids[i], &summary, NULL)
-                                    : 0;
+        int have = valid_id(ids[i]) ? visible(rq, fields[i], ids[i]) : 0;
+        if (have == 1)
+            have = cbd_store_object_get(store, i ? "cages" : "meshes", ids[i], &summary, NULL);
         if (have != 1) {
             cbd_reply_problem(rp, rq, have < 0 ? 500 : 422, "unknown-reference",
                               "field '%s': no %s with id %s (upload it with POST /v1/%s)",
@@ -986,7 +1122,7 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     char legacy[72];
     cbd_binding_row lb;
     cb_binding_id_v1(mesh, cage, method, precision, canon, legacy);
-    if (cbd_store_binding_get(store, legacy, &lb) == 1) {
+    if (cbd_store_binding_get(store, legacy, &lb) == 1 && visible(rq, "binding", legacy) == 1) {
         cbd_binding_row_free(&lb);
         cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/bindings/%s", legacy);
         int have_job = cbd_store_job_latest_for_binding(store, legacy, &job);
@@ -1003,7 +1139,21 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     req.params = canon;
     admission adm;
     admit_bind(rq, store, m, precision, canon, npoints, cage, &adm);
-    int r = cbd_jobs_submit(cbd_server_jobs(rq->srv), &req, adm.status != 0, &job);
+    if (adm.status == 0 && adm.bytes > 0 && rq->tenant.quota_bytes > 0) {
+        cbd_reply quota;
+        memset(&quota, 0, sizeof quota);
+        if (bytes_quota(rq, &quota, adm.bytes, "the weights of this bind")) {
+            json_t *qo = quota.body ? json_loads(quota.body, 0, NULL) : NULL;
+            adm.status = quota.status;
+            adm.slug = quota.status == 507 ? "quota-exceeded" : "store-failed";
+            snprintf(adm.detail, sizeof adm.detail, "%s",
+                     qo ? detail_text(qo) : "the tenant's usage could not be read");
+            json_decref(qo);
+        }
+        free(quota.body);
+    }
+    int r = cbd_jobs_submit_for(cbd_server_jobs(rq->srv), &req, adm.status != 0, &rq->tenant,
+                                &job);
     req.params = NULL;
     switch (r) {
     case CBD_SUBMIT_NEW:
@@ -1032,6 +1182,13 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     case CBD_SUBMIT_REFUSED:
         cbd_reply_problem(rp, rq, adm.status, adm.slug, "%s", adm.detail);
         break;
+    case CBD_SUBMIT_QUOTA:
+        cbd_reply_problem(rp, rq, 429, "quota-exceeded",
+                          "tenant '%s' has %lld bind jobs queued or running, its quota "
+                          "(quota_jobs); retry when one has finished",
+                          rq->tenant.name, rq->tenant.quota_jobs);
+        cbd_reply_header(rp, MHD_HTTP_HEADER_RETRY_AFTER, "5");
+        break;
     default: cbd_reply_problem(rp, rq, 500, "store-failed", "cannot create the job");
     }
 cleanup:
@@ -1046,9 +1203,8 @@ static int get_binding(cbd_request *rq, cbd_reply *rp, cbd_binding_row *b)
     /* Callers free *b whatever the outcome, also when the id is refused
      * before the store (which would have cleared it) is asked. */
     memset(b, 0, sizeof *b);
-    int r = valid_id(rq->params[0])
-                ? cbd_store_binding_get(cbd_server_store(rq->srv), rq->params[0], b)
-                : 0;
+    int r = valid_id(rq->params[0]) ? visible(rq, "binding", rq->params[0]) : 0;
+    if (r == 1) r = cbd_store_binding_get(cbd_server_store(rq->srv), rq->params[0], b);
     if (r != 1)
         cbd_reply_problem(rp, rq, r < 0 ? 500 : 404, r < 0 ? "store-failed" : "not-found",
                           "no binding with id %s (bindings exist once their job succeeded)",
@@ -1096,8 +1252,9 @@ static void h_list_bindings(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     (void)eng;
     long limit;
     if (parse_limit(rq, rp, &limit)) return;
-    cbd_list_query q = {cbd_query(rq, "after"), (int)limit, cbd_query(rq, "mesh"),
-                        cbd_query(rq, "cage"), cbd_query(rq, "method")};
+    cbd_list_query q = {cbd_query(rq, "after"),  (int)limit,
+                        cbd_query(rq, "mesh"),   cbd_query(rq, "cage"),
+                        cbd_query(rq, "method"), rq->tenant.admin ? NULL : rq->tenant.name};
     const char *ids[2] = {q.mesh, q.cage}, *names[2] = {"mesh", "cage"};
     for (int i = 0; i < 2; i++)
         if (ids[i] && !valid_id(ids[i])) {
@@ -1221,8 +1378,12 @@ static void h_delete_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
 {
     (void)eng;
     const char *id = rq->params[0];
-    int r = valid_id(id) ? cbd_store_binding_delete(cbd_server_store(rq->srv), id) : 1;
-    if (r == 0) cbd_wcache_drop(cbd_server_wcache(rq->srv), id);
+    int gone = 1;
+    int r = !valid_id(id)      ? 1
+            : rq->tenant.admin ? cbd_store_binding_delete(cbd_server_store(rq->srv), id)
+                               : cbd_store_release(cbd_server_store(rq->srv), "binding", id,
+                                                   rq->tenant.name, NULL, &gone);
+    if (r == 0 && gone) cbd_wcache_drop(cbd_server_wcache(rq->srv), id);
     if (r == 0)
         cbd_reply_body(rp, 204, "", NULL, 0);
     else if (r == 1)
@@ -1877,7 +2038,8 @@ static int deform_mesh_id(cbd_request *rq, cbd_reply *rp, cbd_store *store,
     const char *q = cbd_query(rq, "mesh");
     *id = q ? q : b->mesh;
     if (!q) return 0;
-    int have = valid_id(q) ? cbd_store_object_get(store, "meshes", q, NULL, NULL) : 0;
+    int have = valid_id(q) ? visible(rq, "mesh", q) : 0;
+    if (have == 1) have = cbd_store_object_get(store, "meshes", q, NULL, NULL);
     if (have != 1) {
         cbd_reply_problem(rp, rq, have < 0 ? 500 : 422, "unknown-reference",
                           "mesh=%s: no mesh with this id (upload it with POST /v1/meshes)", q);
@@ -2010,14 +2172,15 @@ cleanup:
 
 /* method, pattern, handler, body limit, flags, query parameters read. */
 static const cbd_route routes[] = {
-    {"GET", "/livez", h_livez, 0, 0, NULL},
-    {"GET", "/readyz", h_readyz, 0, 0, NULL},
-    {"GET", "/metrics", h_metrics, 0, 0, NULL},
+    {"GET", "/livez", h_livez, 0, CBD_ROUTE_PUBLIC, NULL},
+    {"GET", "/readyz", h_readyz, 0, CBD_ROUTE_PUBLIC, NULL},
+    {"GET", "/metrics", h_metrics, 0, CBD_ROUTE_ADMIN, NULL},
+    {"GET", "/v1/usage", h_usage, 0, 0, NULL},
     {"GET", "/v1/openapi.yaml", h_openapi, 0, 0, NULL},
     {"GET", "/v1/devices", h_devices, 0, 0, NULL},
-    {"GET", "/ui", cbd_h_ui_redirect, 0, 0, "binding,compare,job,test"},
-    {"GET", "/ui/", cbd_h_ui_index, 0, 0, "binding,compare,job,test"},
-    {"GET", "/ui/{file}", cbd_h_ui_file, 0, 0, NULL},
+    {"GET", "/ui", cbd_h_ui_redirect, 0, CBD_ROUTE_PUBLIC, "binding,compare,job,test"},
+    {"GET", "/ui/", cbd_h_ui_index, 0, CBD_ROUTE_PUBLIC, "binding,compare,job,test"},
+    {"GET", "/ui/{file}", cbd_h_ui_file, 0, CBD_ROUTE_PUBLIC, NULL},
     {"GET", "/v1/meshes", h_list_meshes, 0, 0, "limit,after"},
     {"POST", "/v1/meshes", h_post_mesh, SIZE_MAX, CBD_ROUTE_OFFLOAD, "format"},
     {"GET", "/v1/meshes/{id}", h_get_mesh, 0, 0, "download"},

@@ -1,6 +1,7 @@
 /* cagebindd internals: one header for the daemon's modules (not installed).
  *
  *   log.c      level-gated key=value logging
+ *   auth.c     API tokens (the token file, lookups, `cagebindd token`)
  *   config.c   flags and key=value config files
  *   store.c    content-addressed blobs + SQLite (WAL) metadata
  *   engine.c   the one seam to the engine: bind / deform (CPU now, OpenCL later)
@@ -64,6 +65,41 @@ double cbd_mono(void);
 /* RFC 3339 UTC with milliseconds ("2024-05-01T12:00:00.123Z"). */
 void cbd_rfc3339(double t, char out[32]);
 
+/* --------------------------------------------------------------- auth.c */
+
+/* The tenant that owns what was stored without tokens (and before them),
+ * and every request of a daemon started without --tokens. */
+#define CBD_ADMIN_TENANT "admin"
+
+/* Who a request acts for: a token file entry. Quotas of 0 are no limit. */
+typedef struct cbd_tenant {
+    char name[64];
+    int admin; /* sees and may change every tenant's data */
+    long long quota_bytes, quota_jobs;
+} cbd_tenant;
+
+typedef struct cbd_tokens cbd_tokens;
+
+void cbd_tenant_admin(cbd_tenant *t);
+/* 1 when name is 1..63 of [A-Za-z0-9._-]. */
+int cbd_tenant_name_ok(const char *name);
+/* Reads a token file; errors name the file and line. 0 on success. */
+int cbd_tokens_load(const char *path, cbd_tokens **out, char *msg, size_t cap);
+void cbd_tokens_free(cbd_tokens *t);
+cbd_tokens *cbd_tokens_dup(const cbd_tokens *t); /* NULL: t is NULL or no memory */
+size_t cbd_tokens_count(const cbd_tokens *t);
+const cbd_tenant *cbd_tokens_at(const cbd_tokens *t, size_t i);
+/* 1 and *out when token is one of t's (t may be NULL), else 0. Constant
+ * time in the token's value. */
+int cbd_tokens_lookup(const cbd_tokens *t, const char *token, cbd_tenant *out);
+/* Adds who with a new random token (written to token, printed by the
+ * caller once), creating the file; 0 on success. */
+int cbd_tokens_add(const char *path, const cbd_tenant *who, char token[48], char *msg,
+                   size_t cap);
+int cbd_tokens_revoke(const char *path, const char *name, char *msg, size_t cap);
+/* `cagebindd token ...` (argv[0] is "token"); returns the exit status. */
+int cbd_token_main(int argc, char **argv);
+
 /* ------------------------------------------------------------- config.c */
 
 typedef struct cbd_config {
@@ -87,9 +123,11 @@ typedef struct cbd_config {
     size_t max_memory;    /* bytes of one bind's working memory (harmonic's
                              grid); 0 = half the machine's memory */
     int log_level;
-    char openapi[1024]; /* path of openapi.yaml; "" = search */
-    char engine[16];    /* "auto" | "cpu" | "opencl" */
-    int quiet;          /* do not print the "listening on" line */
+    char openapi[1024];   /* path of openapi.yaml; "" = search */
+    char engine[16];      /* "auto" | "cpu" | "opencl" */
+    int quiet;            /* do not print the "listening on" line */
+    char tokens[1024];    /* token file: "" = no authentication */
+    int insecure_no_auth; /* serve a non-loopback address without tokens */
 } cbd_config;
 
 void cbd_config_defaults(cbd_config *c);
@@ -131,6 +169,7 @@ typedef struct cbd_job_row {
     cb_result result;        /* the engine's code behind failure */
     char *message;           /* what failed, for people; NULL or malloc'ed */
     double eta_s;            /* live, not stored: see cbd_jobs_overlay */
+    char tenant[64];         /* who submitted it */
 } cbd_job_row;
 
 void cbd_job_row_free(cbd_job_row *r);
@@ -152,6 +191,10 @@ int cbd_store_commit_blob(cbd_store *s, const char *tmp_path, const char *id, lo
 int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_path,
                             const char *id, long long size, const char *ctype,
                             const char *summary);
+/* The same, with tenant as an owner of the object (in the same step). */
+int cbd_store_commit_object_for(cbd_store *s, const char *table, const char *tmp_path,
+                                const char *id, long long size, const char *ctype,
+                                const char *summary, const char *tenant);
 long long cbd_store_bytes(cbd_store *s);
 
 /* table is "meshes" or "cages" (never user input). summary is JSON text.
@@ -192,6 +235,7 @@ typedef struct cbd_list_query {
     const char *after;
     int limit;
     const char *mesh, *cage, *method;
+    const char *tenant; /* only rows this tenant owns; NULL: all */
 } cbd_list_query;
 
 typedef struct cbd_list_item {
@@ -222,6 +266,39 @@ int cbd_store_job_list(cbd_store *s, const char *after, int limit, cbd_job_row *
  * deleted, 1 absent, 2 still queued or running (left as it is), -1 error.
  * state gets the job's state when it exists. */
 int cbd_store_job_delete(cbd_store *s, const char *id, char state[16]);
+/* The jobs of one tenant (NULL: all), otherwise as cbd_store_job_list. */
+int cbd_store_job_list_of(cbd_store *s, const char *tenant, const char *after, int limit,
+                          cbd_job_row **rows, int *n, int *more);
+/* The newest job of a binding submitted by tenant (1 found, 0 none, -1). */
+int cbd_store_job_latest_of(cbd_store *s, const char *binding, const char *tenant,
+                            cbd_job_row *out);
+
+/* Ownership: kind is "mesh", "cage" or "binding" (never user input). A
+ * stored object may have several owners (identical uploads share a blob);
+ * each sees it as its own. owns: 1 yes, 0 no, -1 error. */
+int cbd_store_owns(cbd_store *s, const char *kind, const char *id, const char *tenant);
+int cbd_store_owner_add(cbd_store *s, const char *kind, const char *id, const char *tenant);
+/* Adds tenant as an owner when the object exists, in one step with the
+ * check: 1 owned now (*added: 1 when it was not before), 0 no such object,
+ * -1 error. */
+int cbd_store_claim(cbd_store *s, const char *kind, const char *id, const char *tenant,
+                    int *added);
+/* A tenant's delete: its ownership goes, and the object with its blob when
+ * no owner is left and nothing uses it. 0 released, 1 not owned, 2 in use
+ * by one of the tenant's own bindings or unfinished jobs (*by), -1 error.
+ * *gone (may be NULL) is set when the object itself was deleted. */
+int cbd_store_release(cbd_store *s, const char *kind, const char *id, const char *tenant,
+                      char by[72], int *gone);
+/* What a tenant holds: bytes of the blobs it references (each counted in
+ * full, shared or not) and its queued and running jobs. */
+typedef struct cbd_usage {
+    char tenant[64];
+    long long bytes, objects, queued, running;
+} cbd_usage;
+int cbd_store_usage(cbd_store *s, const char *tenant, cbd_usage *out);
+/* Names of every tenant that owns something or has a job (malloc'ed). */
+int cbd_store_tenants(cbd_store *s, char (**names)[64], int *n);
+
 /* Running jobs become queued; ids of all queued jobs (by seq) returned. */
 int cbd_store_jobs_recover(cbd_store *s, char (**ids)[48], int *n);
 
@@ -320,7 +397,8 @@ enum {
     CBD_SUBMIT_DONE,
     CBD_SUBMIT_FULL,
     CBD_SUBMIT_ERROR,
-    CBD_SUBMIT_REFUSED
+    CBD_SUBMIT_REFUSED,
+    CBD_SUBMIT_QUOTA
 };
 /* Creates (or finds) the job of a binding. j holds the request fields
  * (binding, mesh, cage, method, precision, params); on return *out is the
@@ -328,6 +406,14 @@ enum {
  * admission turned a new job down; an existing job or binding is still
  * found (EXISTING, DONE), else REFUSED and nothing is queued. */
 int cbd_jobs_submit(cbd_jobs *jobs, const cbd_job_row *req, int refused, cbd_job_row *out);
+/* The same for a tenant. A binding that exists but is not the tenant's
+ * becomes its own through a new job that has succeeded at once (NEW), and
+ * another tenant's unfinished job is never returned: the tenant gets its
+ * own. QUOTA: the tenant's quota_jobs is reached; nothing is queued. */
+int cbd_jobs_submit_for(cbd_jobs *jobs, const cbd_job_row *req, int refused,
+                        const cbd_tenant *who, cbd_job_row *out);
+/* While paused, workers take no new job (tests order the queue). */
+void cbd_jobs_pause(cbd_jobs *jobs, int paused);
 /* Overlays live progress on a row read from the store, with row->eta_s:
  * the seconds the running stage still needs at the rate measured so far
  * (-1 when unknown: not running, or no chunk done yet). */
@@ -400,6 +486,15 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
 int cbd_server_port(const cbd_server *s);
 int cbd_server_ready(cbd_server *s);
 void cbd_server_stop(cbd_server *s);
+/* Reads the token file again (SIGHUP); on an error the tokens in use stay.
+ * 0 on success. */
+int cbd_server_reload_tokens(cbd_server *s, char *msg, size_t cap);
+/* "tokens", "loopback" (no tokens, loopback only) or "insecure" (no
+ * tokens, --insecure-no-auth). */
+const char *cbd_server_auth_mode(cbd_server *s);
+/* A copy of the tenants of the token file (NULL without one; free with
+ * cbd_tokens_free). */
+cbd_tokens *cbd_server_tokens(cbd_server *s);
 
 /* A request as handlers see it: copied out of libmicrohttpd on the first
  * callback so that offloaded handlers may run on another thread. */
@@ -414,7 +509,8 @@ typedef struct cbd_request {
     /* "req-<16 hex digits of a random per-start prefix>-<rid>": unique
      * across restarts; X-Request-Id, problem bodies and the log use it. */
     char id[48];
-    char client[64]; /* the peer's address ("127.0.0.1", "::1"), "?" unknown */
+    char client[64];   /* the peer's address ("127.0.0.1", "::1"), "?" unknown */
+    cbd_tenant tenant; /* who it acts for (the admin tenant without --tokens) */
     char method[16];
     char *path;
     char *params[4]; /* {x} captures in pattern order */
@@ -448,7 +544,8 @@ typedef void (*cbd_handler_fn)(cbd_request *rq, cbd_reply *rp, cbd_engine *eng);
 /* OFFLOAD: runs on the request pool. JSON: the body must be
  * application/json (415 otherwise); without it any type is taken except
  * the three an HTML form sends (see http.c). */
-enum { CBD_ROUTE_OFFLOAD = 1, CBD_ROUTE_JSON = 2 };
+/* PUBLIC: answered without a token; ADMIN: an admin token only (403). */
+enum { CBD_ROUTE_OFFLOAD = 1, CBD_ROUTE_JSON = 2, CBD_ROUTE_PUBLIC = 4, CBD_ROUTE_ADMIN = 8 };
 typedef struct cbd_route {
     const char *method;
     const char *pattern; /* "/v1/meshes/{id}" */

@@ -96,6 +96,15 @@ int cbd_config_set(cbd_config *c, const char *key, const char *value, char *msg,
         c->port = port;
         return 0;
     }
+    if (strcmp(key, "tokens") == 0) {
+        if (!value[0] || strlen(value) >= sizeof c->tokens) {
+            snprintf(msg, cap, "--tokens: expected a file name%s",
+                     value[0] ? " shorter than 1024 bytes" : "");
+            return -1;
+        }
+        snprintf(c->tokens, sizeof c->tokens, "%s", value);
+        return 0;
+    }
     if (strcmp(key, "data-dir") == 0 || strcmp(key, "openapi") == 0 ||
         strcmp(key, "engine") == 0) {
         char *dst = key[0] == 'd' ? c->data_dir : key[0] == 'o' ? c->openapi : c->engine;
@@ -269,13 +278,23 @@ void cbd_config_usage(FILE *f)
         "  --openapi FILE            OpenAPI document served at /v1/openapi.yaml (default:\n"
         "                            ../share/cagebind/openapi.yaml from the binary when\n"
         "                            installed, else docs/openapi.yaml of its source tree)\n"
+        "  --tokens FILE             turn authentication on: requests need\n"
+        "                            Authorization: Bearer TOKEN of a tenant in FILE\n"
+        "                            (made by 'cagebindd token add'; read again on SIGHUP);\n"
+        "                            each tenant sees only its own data (default: none)\n"
+        "  --insecure-no-auth        without --tokens, listen on an address other than\n"
+        "                            loopback anyway (refused otherwise); every client\n"
+        "                            is admin, and /readyz says so\n"
         "  --log-level LEVEL         error | warn | info | debug (default info)\n"
         "  --config FILE             key = value lines with the option names above\n"
         "  --quiet                   do not print the listening line\n"
         "  --help                    this text\n"
         "\n"
         "Logs go to stderr, one key=value line per request. SIGINT/SIGTERM stop\n"
-        "gracefully; running jobs are requeued and finish after the next start.\n",
+        "gracefully; running jobs are requeued and finish after the next start.\n"
+        "SIGHUP reads the --tokens file again.\n"
+        "\n"
+        "usage: cagebindd token add|revoke|list --tokens FILE ...  (cagebindd token --help)\n",
         f);
 }
 
@@ -289,6 +308,10 @@ int cbd_config_parse_args(cbd_config *c, int argc, char **argv, char *msg, size_
         }
         if (strcmp(a, "--quiet") == 0) {
             c->quiet = 1;
+            continue;
+        }
+        if (strcmp(a, "--insecure-no-auth") == 0) {
+            c->insecure_no_auth = 1;
             continue;
         }
         if (strncmp(a, "--", 2) != 0) {

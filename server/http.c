@@ -44,6 +44,10 @@ struct cbd_server {
     unsigned long long rid_prefix; /* random per start: ids never repeat */
     size_t nroutes;
     cbd_metrics *metrics;
+    /* The token file's tenants (NULL: no authentication), replaced whole
+     * on reload; readers copy what they need under the lock. */
+    pthread_rwlock_t tokens_mu;
+    cbd_tokens *tokens;
 };
 
 typedef struct conn_state {
@@ -106,6 +110,84 @@ const cbd_config *cbd_server_config(cbd_server *s)
 int cbd_server_port(const cbd_server *s)
 {
     return s->port;
+}
+
+const char *cbd_server_auth_mode(cbd_server *s)
+{
+    return s->cfg.tokens[0] ? "tokens" : s->cfg.insecure_no_auth ? "insecure" : "loopback";
+}
+
+cbd_tokens *cbd_server_tokens(cbd_server *s)
+{
+    pthread_rwlock_rdlock(&s->tokens_mu);
+    cbd_tokens *t = cbd_tokens_dup(s->tokens);
+    pthread_rwlock_unlock(&s->tokens_mu);
+    return t;
+}
+
+int cbd_server_reload_tokens(cbd_server *s, char *msg, size_t cap)
+{
+    if (!s->cfg.tokens[0]) {
+        snprintf(msg, cap, "no --tokens file to read");
+        return -1;
+    }
+    cbd_tokens *t;
+    if (cbd_tokens_load(s->cfg.tokens, &t, msg, cap)) return -1;
+    pthread_rwlock_wrlock(&s->tokens_mu);
+    cbd_tokens *old = s->tokens;
+    s->tokens = t;
+    pthread_rwlock_unlock(&s->tokens_mu);
+    cbd_tokens_free(old);
+    cbd_log(CBD_LOG_INFO, "msg=\"tokens loaded\" file=%s tenants=%zu", s->cfg.tokens,
+            cbd_tokens_count(t));
+    return 0;
+}
+
+/* Who the request acts for, from its Authorization header (RFC 6750
+ * 2.1). 0 when it may go on; -1 with a 401 or 403 in st->rp. */
+static int authenticate(conn_state *st)
+{
+    cbd_server *srv = st->srv;
+    cbd_tenant_admin(&st->rq.tenant);
+    if (!srv->cfg.tokens[0]) return 0; /* loopback or --insecure-no-auth: all admin */
+    const cbd_route *r = st->route;
+    if (r->flags & CBD_ROUTE_PUBLIC) return 0;
+    const char *h = MHD_lookup_connection_value(st->conn, MHD_HEADER_KIND,
+                                                MHD_HTTP_HEADER_AUTHORIZATION);
+    const char *tok = NULL;
+    if (h && strncasecmp(h, "Bearer ", 7) == 0) {
+        tok = h + 7;
+        while (*tok == ' ') tok++;
+    }
+    cbd_tenant t;
+    int ok = 0;
+    if (tok && *tok) {
+        pthread_rwlock_rdlock(&srv->tokens_mu);
+        ok = cbd_tokens_lookup(srv->tokens, tok, &t);
+        pthread_rwlock_unlock(&srv->tokens_mu);
+    }
+    if (!ok) {
+        memset(&st->rq.tenant, 0, sizeof st->rq.tenant);
+        snprintf(st->rq.tenant.name, sizeof st->rq.tenant.name, "-");
+        cbd_reply_problem(&st->rp, &st->rq, 401, "unauthorized",
+                          tok && *tok ? "the bearer token is not valid (unknown or revoked)"
+                          : h         ? "the Authorization header is not 'Bearer TOKEN'"
+                              : "this server needs a token: send Authorization: Bearer TOKEN");
+        if (tok && *tok)
+            cbd_reply_header(&st->rp, "WWW-Authenticate",
+                             "Bearer realm=\"cagebind\", error=\"invalid_token\"");
+        else
+            cbd_reply_header(&st->rp, "WWW-Authenticate", "Bearer realm=\"cagebind\"");
+        return -1;
+    }
+    st->rq.tenant = t;
+    if ((r->flags & CBD_ROUTE_ADMIN) && !t.admin) {
+        cbd_reply_problem(&st->rp, &st->rq, 403, "forbidden",
+                          "%s %s needs an admin token; tenant '%s' is a user", st->rq.method,
+                          r->pattern, t.name);
+        return -1;
+    }
+    return 0;
 }
 
 int cbd_server_ready(cbd_server *s)
@@ -849,6 +931,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
         size_t nr;
         st->route = &cbd_routes(&nr)[ri];
         st->route_index = (size_t)ri;
+        if (authenticate(st)) return early_problem(st);
         int nargs = MHD_get_connection_values(conn, MHD_GET_ARGUMENT_KIND, NULL, NULL);
         const char *unknown = unknown_param(st->route, &st->rq);
         if (nargs > CBD_MAX_KV || unknown) {
@@ -1000,8 +1083,10 @@ static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
         char method[80], path[1200];
         cbd_log_escape(st->rq.method, method, sizeof method);
         cbd_log_escape(st->rq.path ? st->rq.path : "?", path, sizeof path);
-        cbd_log(level, "req=%s client=%s method=\"%s\" path=\"%s\" status=%d ms=%.2f%s",
-                st->rq.id, st->rq.client, method, path, status, (cbd_mono() - st->t0) * 1e3,
+        cbd_log(level,
+                "req=%s client=%s tenant=%s method=\"%s\" path=\"%s\" status=%d ms=%.2f%s",
+                st->rq.id, st->rq.client, st->rq.tenant.name[0] ? st->rq.tenant.name : "-",
+                method, path, status, (cbd_mono() - st->t0) * 1e3,
                 toe == MHD_REQUEST_TERMINATED_COMPLETED_OK ? "" : " aborted=1");
     }
     state_free(st);
@@ -1076,6 +1161,17 @@ static unsigned long long raise_fd_limit(void)
     return rl.rlim_cur == RLIM_INFINITY ? ULLONG_MAX : (unsigned long long)rl.rlim_cur;
 }
 
+/* 127.0.0.0/8, ::1 and ::ffff:127.x.y.z: only this host can connect. */
+static int loopback_address(const char *host)
+{
+    struct in_addr a4;
+    struct in6_addr a6;
+    if (inet_pton(AF_INET, host, &a4) == 1) return (ntohl(a4.s_addr) >> 24) == 127;
+    if (inet_pton(AF_INET6, host, &a6) != 1) return 0;
+    if (IN6_IS_ADDR_LOOPBACK(&a6)) return 1;
+    return IN6_IS_ADDR_V4MAPPED(&a6) && a6.s6_addr[12] == 127;
+}
+
 /* 64 random bits (getrandom; the clock and pid when it fails). */
 static unsigned long long random_u64(void)
 {
@@ -1099,12 +1195,29 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     cbd_log_set_level(cfg->log_level);
     s->rid_prefix = random_u64();
     pthread_mutex_init(&s->pool_mu, NULL);
+    pthread_rwlock_init(&s->tokens_mu, NULL);
     cbd_routes(&s->nroutes);
     s->metrics = cbd_metrics_create(s->nroutes);
     if (!s->metrics) {
         snprintf(msg, cap, "out of memory");
         goto fail;
     }
+    if (!cfg->tokens[0] && !cfg->insecure_no_auth && !loopback_address(cfg->listen_host)) {
+        snprintf(msg, cap,
+                 "refusing to listen on %s without authentication: anyone who can reach it "
+                 "could read and delete every upload and binding. Make a token file "
+                 "(cagebindd token add --tokens FILE NAME --role admin) and start with "
+                 "--tokens FILE, listen on 127.0.0.1, or, on a network you trust, give "
+                 "--insecure-no-auth",
+                 cfg->listen_host);
+        goto fail;
+    }
+    if (cfg->tokens[0] && cbd_tokens_load(cfg->tokens, &s->tokens, msg, cap)) goto fail;
+    if (cfg->insecure_no_auth && !cfg->tokens[0])
+        cbd_log(CBD_LOG_WARN,
+                "msg=\"authentication is off (--insecure-no-auth): every client "
+                "is admin\" addr=%s",
+                cfg->listen_host);
     if (cbd_store_open(cfg->data_dir, &s->store, msg, cap)) goto fail;
     cbd_jobs_limits lim = {cfg->max_vertices, cfg->max_cage_vertices, cfg->max_queue};
     s->jobs = cbd_jobs_start(s->store, cfg->workers, cfg->engine, &lim, cbd_metrics_job_event,
@@ -1170,10 +1283,11 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     cbd_log(CBD_LOG_INFO,
             "msg=\"listening\" addr=%s%s%s:%d data_dir=%s workers=%d engine=%s "
             "max_connections=%d max_connections_per_ip=%d idle_timeout_s=%d fd_limit=%llu "
-            "epoll=%d",
+            "epoll=%d auth=%s tenants=%zu",
             v6 ? "[" : "", cfg->listen_host, v6 ? "]" : "", s->port, cfg->data_dir,
             cfg->workers, cfg->engine, cfg->max_connections, cfg->max_connections_per_ip,
-            cfg->idle_timeout, fd_limit, (flags & MHD_USE_EPOLL) != 0);
+            cfg->idle_timeout, fd_limit, (flags & MHD_USE_EPOLL) != 0, cbd_server_auth_mode(s),
+            cbd_tokens_count(s->tokens));
     *out = s;
     return 0;
 fail:
@@ -1203,5 +1317,7 @@ void cbd_server_stop(cbd_server *s)
     free(s->openapi);
     cbd_metrics_free(s->metrics); /* after the jobs: no worker reports */
     pthread_mutex_destroy(&s->pool_mu);
+    cbd_tokens_free(s->tokens);
+    pthread_rwlock_destroy(&s->tokens_mu);
     free(s);
 }

@@ -1,5 +1,7 @@
-/* Bind jobs: a FIFO of job ids served by worker threads, each owning an
- * engine. The store is the truth (state, timestamps, errors); live progress
+/* Bind jobs: one FIFO of job ids per tenant, served round-robin (the
+ * tenant after the one served last, in name order) by worker threads, each
+ * owning an engine, so that one tenant's full queue does not starve
+ * another's. The store is the truth (state, timestamps, errors); live progress
  * and cancel flags sit in per-worker slots under one mutex. A job that is
  * running when the daemon stops is interrupted through its progress
  * callback and left queued, so the next start runs it again. */
@@ -29,6 +31,11 @@ typedef struct slot {
     pthread_t thread;
 } slot;
 
+typedef struct qentry {
+    char id[48];
+    char tenant[64];
+} qentry;
+
 struct cbd_jobs {
     cbd_store *store;
     cbd_jobs_limits lim;
@@ -37,9 +44,10 @@ struct cbd_jobs {
     void *on_event_user;
     pthread_mutex_t mu;
     pthread_cond_t cv;
-    char (*queue)[48];
+    qentry *queue; /* every tenant's, in submission order */
     size_t qlen, qcap;
-    int stopping;
+    char last_tenant[64]; /* served last */
+    int stopping, paused;
     int nworkers, nready, nstarted;
     slot *slots;
 };
@@ -102,24 +110,43 @@ cb_result cbd_load_mesh_opt(cbd_store *s, const char *id, int is_cage, size_t ma
 
 /* ------------------------------------------------------------------ queue */
 
-static int queue_push(cbd_jobs *j, const char *id)
+static int queue_push(cbd_jobs *j, const char *id, const char *tenant)
 {
     if (j->qlen == j->qcap) {
         size_t cap = j->qcap ? 2 * j->qcap : 16;
-        char(*q)[48] = realloc(j->queue, cap * sizeof *q);
+        qentry *q = realloc(j->queue, cap * sizeof *q);
         if (!q) return -1;
         j->queue = q;
         j->qcap = cap;
     }
-    snprintf(j->queue[j->qlen++], 48, "%s", id);
+    snprintf(j->queue[j->qlen].id, sizeof j->queue[0].id, "%s", id);
+    snprintf(j->queue[j->qlen].tenant, sizeof j->queue[0].tenant, "%s",
+             tenant && tenant[0] ? tenant : CBD_ADMIN_TENANT);
+    j->qlen++;
     return 0;
+}
+
+/* The entry to serve next: the oldest of the first tenant after the one
+ * served last (names in byte order, wrapping around). Caller holds mu and
+ * has qlen > 0. */
+static size_t queue_next(const cbd_jobs *j)
+{
+    size_t after = SIZE_MAX, first = 0;
+    for (size_t i = 0; i < j->qlen; i++) {
+        const char *t = j->queue[i].tenant;
+        if (strcmp(t, j->queue[first].tenant) < 0) first = i;
+        if (strcmp(t, j->last_tenant) > 0 &&
+            (after == SIZE_MAX || strcmp(t, j->queue[after].tenant) < 0))
+            after = i;
+    }
+    return after != SIZE_MAX ? after : first;
 }
 
 static int queue_remove(cbd_jobs *j, const char *id)
 {
     for (size_t i = 0; i < j->qlen; i++)
-        if (strcmp(j->queue[i], id) == 0) {
-            memmove(j->queue[i], j->queue[i + 1], (j->qlen - i - 1) * sizeof j->queue[0]);
+        if (strcmp(j->queue[i].id, id) == 0) {
+            memmove(&j->queue[i], &j->queue[i + 1], (j->qlen - i - 1) * sizeof j->queue[0]);
             j->qlen--;
             return 1;
         }
@@ -446,6 +473,19 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
     double t0 = cbd_mono();
     cb_precision prec = strcmp(row.precision, "fp32") == 0 ? CB_PREC_FP32 : CB_PREC_FP64;
     if (!job_begin(jobs, sl, eng, &row, prec)) goto cleanup;
+    /* Another tenant's job made the binding meanwhile: this one is done. */
+    cbd_binding_row have;
+    int exists = cbd_store_binding_get(store, row.binding, &have);
+    cbd_binding_row_free(&have);
+    if (exists == 1) {
+        if (cbd_store_owner_add(store, "binding", row.binding, row.tenant)) {
+            memset(&err, 0, sizeof err);
+            snprintf(err.message, sizeof err.message, "cannot record the binding's owner");
+            set_error(&row, CBD_JOB_STORE_FAILED, CB_ERR_IO, &err, "storing");
+            goto failed;
+        }
+        goto succeeded;
+    }
 
     cb_result r = cbd_load_mesh(store, row.mesh, 0, jobs->lim.max_vertices, &mesh, &err);
     if (r != CB_OK) {
@@ -471,13 +511,15 @@ static void run_job(cbd_jobs *jobs, slot *sl, cbd_engine *eng)
         goto failed;
     }
 
-    if (job_store(jobs, &row, &bs, &q, &reports, cbd_engine_last_engine(eng), &err)) {
+    if (job_store(jobs, &row, &bs, &q, &reports, cbd_engine_last_engine(eng), &err) ||
+        cbd_store_owner_add(store, "binding", row.binding, row.tenant)) {
         set_error(&row, CBD_JOB_STORE_FAILED, CB_ERR_IO, &err, "storing");
         goto failed;
     }
+    row.done = row.total = (long long)mesh.nverts;
+succeeded:
     snprintf(row.state, sizeof row.state, "succeeded");
     snprintf(row.stage, sizeof row.stage, "done");
-    row.done = row.total = (long long)mesh.nverts;
     row.finished = cbd_now();
     cbd_store_job_update(store, &row);
     cbd_log(CBD_LOG_INFO, "msg=\"job succeeded\" job=%s seconds=%.3f", row.id, cbd_mono() - t0);
@@ -516,12 +558,15 @@ static void *worker_main(void *arg)
     }
     for (;;) {
         pthread_mutex_lock(&jobs->mu);
-        while (!jobs->stopping && jobs->qlen == 0) pthread_cond_wait(&jobs->cv, &jobs->mu);
+        while (!jobs->stopping && (jobs->qlen == 0 || jobs->paused))
+            pthread_cond_wait(&jobs->cv, &jobs->mu);
         if (jobs->stopping) {
             pthread_mutex_unlock(&jobs->mu);
             break;
         }
-        snprintf(sl->id, sizeof sl->id, "%s", jobs->queue[0]);
+        size_t next = queue_next(jobs);
+        snprintf(sl->id, sizeof sl->id, "%s", jobs->queue[next].id);
+        snprintf(jobs->last_tenant, sizeof jobs->last_tenant, "%s", jobs->queue[next].tenant);
         queue_remove(jobs, sl->id);
         sl->active = 1;
         sl->cancel = 0;
@@ -558,12 +603,17 @@ cbd_jobs *cbd_jobs_start(cbd_store *store, int workers, const char *engine,
         cbd_jobs_stop(j);
         return NULL;
     }
-    for (int i = 0; i < nids; i++)
-        if (queue_push(j, ids[i])) {
+    for (int i = 0; i < nids; i++) {
+        cbd_job_row row;
+        int have = cbd_store_job_get(store, ids[i], &row);
+        int bad = have < 0 || queue_push(j, ids[i], have == 1 ? row.tenant : NULL);
+        cbd_job_row_free(&row);
+        if (bad) {
             free(ids);
             cbd_jobs_stop(j);
             return NULL;
         }
+    }
     if (nids) cbd_log(CBD_LOG_INFO, "msg=\"recovered jobs\" queued=%d", nids);
     free(ids);
     j->nworkers = workers;
@@ -629,15 +679,38 @@ size_t cbd_jobs_queue_length(cbd_jobs *j)
 
 int cbd_jobs_submit(cbd_jobs *jobs, const cbd_job_row *req, int refused, cbd_job_row *out)
 {
+    cbd_tenant admin;
+    cbd_tenant_admin(&admin);
+    return cbd_jobs_submit_for(jobs, req, refused, &admin, out);
+}
+
+/* The tenant's queued and running jobs; -1 on error. Caller holds mu. */
+static long long active_jobs(cbd_jobs *jobs, const char *tenant)
+{
+    cbd_usage u;
+    if (cbd_store_usage(jobs->store, tenant, &u)) return -1;
+    return u.queued + u.running;
+}
+
+int cbd_jobs_submit_for(cbd_jobs *jobs, const cbd_job_row *req, int refused,
+                        const cbd_tenant *who, cbd_job_row *out)
+{
     memset(out, 0, sizeof *out);
     int rc = CBD_SUBMIT_ERROR;
     cbd_binding_row b;
     pthread_mutex_lock(&jobs->mu);
-    int have_job = cbd_store_job_latest_for_binding(jobs->store, req->binding, out);
+    /* An admin finds every tenant's jobs and bindings, as a daemon without
+     * tokens always did; a user only its own. */
+    int have_job = who->admin
+                       ? cbd_store_job_latest_for_binding(jobs->store, req->binding, out)
+                       : cbd_store_job_latest_of(jobs->store, req->binding, who->name, out);
     int have_binding = cbd_store_binding_get(jobs->store, req->binding, &b);
     cbd_binding_row_free(&b);
-    if (have_job < 0 || have_binding < 0) goto done;
-    if (have_binding == 1) {
+    int owned = have_binding == 1 && !who->admin
+                    ? cbd_store_owns(jobs->store, "binding", req->binding, who->name)
+                    : have_binding;
+    if (have_job < 0 || have_binding < 0 || owned < 0) goto done;
+    if (owned == 1) {
         if (have_job == 0) snprintf(out->binding, sizeof out->binding, "%s", req->binding);
         rc = CBD_SUBMIT_DONE;
         goto done;
@@ -653,7 +726,13 @@ int cbd_jobs_submit(cbd_jobs *jobs, const cbd_job_row *req, int refused, cbd_job
         rc = CBD_SUBMIT_REFUSED;
         goto done;
     }
-    if (jobs->qlen >= jobs->lim.max_queue) {
+    long long active = who->quota_jobs > 0 ? active_jobs(jobs, who->name) : 0;
+    if (active < 0) goto done;
+    if (who->quota_jobs > 0 && active >= who->quota_jobs) {
+        rc = CBD_SUBMIT_QUOTA;
+        goto done;
+    }
+    if (have_binding == 0 && jobs->qlen >= jobs->lim.max_queue) {
         rc = CBD_SUBMIT_FULL;
         goto done;
     }
@@ -661,15 +740,37 @@ int cbd_jobs_submit(cbd_jobs *jobs, const cbd_job_row *req, int refused, cbd_job
     out->params = strdup(req->params ? req->params : "{}");
     out->message = NULL;
     cbd_new_job_id(out->id);
-    snprintf(out->state, sizeof out->state, "queued");
+    snprintf(out->tenant, sizeof out->tenant, "%s", who->name);
     out->created = cbd_now();
-    if (!out->params || cbd_store_job_insert(jobs->store, out) || queue_push(jobs, out->id))
+    if (have_binding == 1) {
+        /* Another tenant's binding: this tenant's own job, done at once,
+         * answered as any new job is, so nothing tells that it existed. */
+        snprintf(out->state, sizeof out->state, "succeeded");
+        snprintf(out->stage, sizeof out->stage, "done");
+        out->started = out->finished = out->created;
+        if (!out->params || cbd_store_job_insert(jobs->store, out) ||
+            cbd_store_owner_add(jobs->store, "binding", req->binding, who->name))
+            goto done;
+        rc = CBD_SUBMIT_NEW;
+        goto done;
+    }
+    snprintf(out->state, sizeof out->state, "queued");
+    if (!out->params || cbd_store_job_insert(jobs->store, out) ||
+        queue_push(jobs, out->id, who->name))
         goto done;
     pthread_cond_signal(&jobs->cv);
     rc = CBD_SUBMIT_NEW;
 done:
     pthread_mutex_unlock(&jobs->mu);
     return rc;
+}
+
+void cbd_jobs_pause(cbd_jobs *jobs, int paused)
+{
+    pthread_mutex_lock(&jobs->mu);
+    jobs->paused = paused;
+    pthread_cond_broadcast(&jobs->cv);
+    pthread_mutex_unlock(&jobs->mu);
 }
 
 /* Seconds left in the slot's stage at the rate measured between its first

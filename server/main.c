@@ -1,5 +1,6 @@
 /* cagebindd: parse the configuration, start the server, wait for SIGINT or
- * SIGTERM, stop gracefully. */
+ * SIGTERM, stop gracefully; SIGHUP reads the token file again.
+ * `cagebindd token ...` manages the token file instead. */
 #include "cbd.h"
 
 #include <signal.h>
@@ -19,6 +20,7 @@ int main(int argc, char **argv)
 {
     cbd_config cfg;
     char msg[1024];
+    if (argc > 1 && strcmp(argv[1], "token") == 0) return cbd_token_main(argc - 1, argv + 1);
     cbd_config_defaults(&cfg);
     int rc = cbd_config_parse_args(&cfg, argc, argv, msg, sizeof msg);
     if (rc == 1) return 0;
@@ -31,6 +33,7 @@ int main(int argc, char **argv)
     sigemptyset(&set);
     sigaddset(&set, SIGINT);
     sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGHUP);
     pthread_sigmask(SIG_BLOCK, &set, NULL);
     signal(SIGPIPE, SIG_IGN);
 
@@ -46,7 +49,10 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
     int sig = 0;
-    sigwait(&set, &sig);
+    while (sigwait(&set, &sig) == 0 && sig == SIGHUP)
+        if (cbd_server_reload_tokens(srv, msg, sizeof msg))
+            cbd_log(CBD_LOG_ERROR,
+                    "msg=\"tokens not reloaded; the old ones stay\" error=\"%s\"", msg);
     cbd_log(CBD_LOG_INFO, "msg=\"stopping\" signal=%d", sig);
     cbd_server_stop(srv);
     cbd_log(CBD_LOG_INFO, "msg=\"stopped\"");

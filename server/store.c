@@ -144,6 +144,20 @@ done:
 static const char schema_v3[] = "ALTER TABLE bindings ADD COLUMN dtype TEXT NOT NULL DEFAULT "
                                 "'f64';";
 
+/* Version 4: tenants. Every mesh, cage and binding has its owners (one
+ * row each: identical uploads of two tenants share the object), every job
+ * the tenant that submitted it; what was stored before belongs to the
+ * admin tenant. */
+static const char schema_v4[] =
+    "CREATE TABLE owners(tenant TEXT NOT NULL, kind TEXT NOT NULL, id TEXT NOT NULL,"
+    " created REAL, PRIMARY KEY(tenant, kind, id));"
+    "CREATE INDEX owners_object ON owners(kind, id);"
+    "INSERT INTO owners SELECT '" CBD_ADMIN_TENANT "', 'mesh', id, created FROM meshes;"
+    "INSERT INTO owners SELECT '" CBD_ADMIN_TENANT "', 'cage', id, created FROM cages;"
+    "INSERT INTO owners SELECT '" CBD_ADMIN_TENANT "', 'binding', id, created FROM bindings;"
+    "ALTER TABLE jobs ADD COLUMN tenant TEXT NOT NULL DEFAULT '" CBD_ADMIN_TENANT "';"
+    "CREATE INDEX jobs_tenant ON jobs(tenant, state);";
+
 typedef struct migration {
     const char *what;
     const char *sql;
@@ -154,6 +168,7 @@ static const migration migrations[] = {
     {"the first tables", schema_v1, NULL},
     {"job failures as kind, result and message", schema_v2, v2_convert},
     {"weights blobs in the binding's dtype", schema_v3, NULL},
+    {"owners of objects and jobs (tenants)", schema_v4, NULL},
 };
 
 #define STORE_VERSION ((int)(sizeof migrations / sizeof migrations[0]))
@@ -478,6 +493,19 @@ int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_pat
                             const char *id, long long size, const char *ctype,
                             const char *summary)
 {
+    return cbd_store_commit_object_for(s, table, tmp_path, id, size, ctype, summary,
+                                       CBD_ADMIN_TENANT);
+}
+
+static int exec3(cbd_store *s, const char *sql, const char *a, const char *b, const char *c);
+#define OWN_ADD_SQL                                                  \
+    "INSERT OR IGNORE INTO owners(tenant, kind, id, created) VALUES" \
+    "(?3, ?1, ?2, julianday('now') * 86400.0 - 210866760000.0)"
+
+int cbd_store_commit_object_for(cbd_store *s, const char *table, const char *tmp_path,
+                                const char *id, long long size, const char *ctype,
+                                const char *summary, const char *tenant)
+{
     if (!is_object_table(table)) return -1;
     if (fsync_path(tmp_path, O_RDONLY)) {
         cbd_log(CBD_LOG_ERROR, "msg=\"fsync\" path=%s error=\"%s\"", tmp_path, strerror(errno));
@@ -486,6 +514,8 @@ int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_pat
     lock(s);
     int rc = commit_locked(s, tmp_path, id, size);
     if (rc == 0) rc = object_put_locked(s, table, id, ctype, summary);
+    if (rc == 0)
+        rc = exec3(s, OWN_ADD_SQL, strcmp(table, "meshes") == 0 ? "mesh" : "cage", id, tenant);
     unlock(s);
     if (rc == 0) fsync_blob_dir(s);
     return rc;
@@ -583,6 +613,18 @@ static int delete_row_then_blob(cbd_store *s, const char *sql, const char *id, c
     return rc;
 }
 
+/* Every owner row of an object (it was deleted). Caller holds the lock. */
+static int drop_owners(cbd_store *s, const char *kind, const char *id)
+{
+    sqlite3_stmt *st = prep(s, "DELETE FROM owners WHERE kind = ? AND id = ?");
+    if (!st) return -1;
+    bind_text(st, 1, kind);
+    bind_text(st, 2, id);
+    int rc = exec_done(s, st);
+    sqlite3_finalize(st);
+    return rc;
+}
+
 int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, char by[72])
 {
     char sql[160];
@@ -612,6 +654,7 @@ int cbd_store_object_delete(cbd_store *s, const char *table, const char *id, cha
     }
     snprintf(sql, sizeof sql, "DELETE FROM %s WHERE id = ?", table);
     rc = delete_row_then_blob(s, sql, id, id);
+    if (rc == 0) rc = drop_owners(s, is_mesh ? "mesh" : "cage", id);
 done:
     unlock(s);
     return rc;
@@ -628,9 +671,17 @@ int cbd_store_binding_delete(cbd_store *s, const char *id)
         goto done;
     }
     rc = delete_row_then_blob(s, "DELETE FROM bindings WHERE id = ?", id, weights);
+    if (rc == 0) rc = drop_owners(s, "binding", id);
 done:
     unlock(s);
     return rc;
+}
+
+static const char *owner_kind(const char *table)
+{
+    return strcmp(table, "meshes") == 0  ? "mesh"
+           : strcmp(table, "cages") == 0 ? "cage"
+                                         : "binding";
 }
 
 void cbd_list_items_free(cbd_list_item *items, int n)
@@ -653,7 +704,8 @@ int cbd_store_list(cbd_store *s, const char *table, const cbd_list_query *q,
     char sql[512];
     snprintf(sql, sizeof sql,
              "SELECT id, %s FROM %s WHERE rowid > COALESCE((SELECT rowid FROM %s WHERE id = "
-             "?1), 0)%s ORDER BY rowid LIMIT ?2",
+             "?1), 0) AND (?6 IS NULL OR id IN (SELECT id FROM owners WHERE tenant = ?6"
+             " AND kind = ?7))%s ORDER BY rowid LIMIT ?2",
              bindings ? "meta" : "summary", table, table,
              bindings ? " AND (?3 IS NULL OR mesh = ?3) AND (?4 IS NULL OR cage = ?4)"
                         " AND (?5 IS NULL OR json_extract(meta, '$.method') = ?5)"
@@ -664,6 +716,19 @@ int cbd_store_list(cbd_store *s, const char *table, const cbd_list_query *q,
         char exists[160];
         snprintf(exists, sizeof exists, "SELECT id FROM %s WHERE id = ?", table);
         int r = any_row(s, exists, q->after, NULL);
+        if (r == 1 && q->tenant) {
+            sqlite3_stmt *o = prep(s, "SELECT 1 FROM owners WHERE kind = ? AND id = ?"
+                                      " AND tenant = ?");
+            r = -1;
+            if (o) {
+                bind_text(o, 1, owner_kind(table));
+                bind_text(o, 2, q->after);
+                bind_text(o, 3, q->tenant);
+                int x = sqlite3_step(o);
+                r = x == SQLITE_ROW ? 1 : x == SQLITE_DONE ? 0 : -1;
+                sqlite3_finalize(o);
+            }
+        }
         if (r != 1) {
             rc = r == 0 ? 1 : -1;
             goto done;
@@ -678,6 +743,8 @@ int cbd_store_list(cbd_store *s, const char *table, const cbd_list_query *q,
         bind_text(st, 4, q->cage);
         bind_text(st, 5, q->method);
     }
+    bind_text(st, 6, q->tenant);
+    bind_text(st, 7, owner_kind(table));
     int r;
     while ((r = sqlite3_step(st)) == SQLITE_ROW && count <= q->limit) {
         col_copy(st, 0, out[count].id, sizeof out[count].id);
@@ -806,7 +873,7 @@ void cbd_job_row_free(cbd_job_row *r)
 
 #define JOB_COLS                                                             \
     "seq, id, binding, mesh, cage, method, precision, params, state, stage," \
-    " done, total, created, started, finished, device, failure, result, message"
+    " done, total, created, started, finished, device, failure, result, message, tenant"
 
 static void read_job(sqlite3_stmt *st, cbd_job_row *j)
 {
@@ -830,6 +897,7 @@ static void read_job(sqlite3_stmt *st, cbd_job_row *j)
     j->failure = (cbd_job_failure)sqlite3_column_int(st, 16);
     j->result = (cb_result)sqlite3_column_int(st, 17);
     j->message = col_dup(st, 18);
+    col_copy(st, 19, j->tenant, sizeof j->tenant);
 }
 
 int cbd_store_job_insert(cbd_store *s, const cbd_job_row *j)
@@ -837,8 +905,9 @@ int cbd_store_job_insert(cbd_store *s, const cbd_job_row *j)
     lock(s);
     int rc = -1;
     sqlite3_stmt *st = prep(s, "INSERT INTO jobs(id, binding, mesh, cage, method, precision,"
-                               " params, state, stage, done, total, created)"
-                               " VALUES(?,?,?,?,?,?,?,?,?,?,?,?)");
+                               " params, state, stage, done, total, created, tenant,"
+                               " started, finished)"
+                               " VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
     if (st) {
         bind_text(st, 1, j->id);
         bind_text(st, 2, j->binding);
@@ -852,6 +921,9 @@ int cbd_store_job_insert(cbd_store *s, const cbd_job_row *j)
         sqlite3_bind_int64(st, 10, j->done);
         sqlite3_bind_int64(st, 11, j->total);
         sqlite3_bind_double(st, 12, j->created);
+        bind_text(st, 13, j->tenant[0] ? j->tenant : CBD_ADMIN_TENANT);
+        sqlite3_bind_double(st, 14, j->started);
+        sqlite3_bind_double(st, 15, j->finished);
         rc = exec_done(s, st);
         sqlite3_finalize(st);
     }
@@ -923,6 +995,12 @@ int cbd_store_job_update(cbd_store *s, const cbd_job_row *j)
 int cbd_store_job_list(cbd_store *s, const char *after, int limit, cbd_job_row **rows, int *n,
                        int *more)
 {
+    return cbd_store_job_list_of(s, NULL, after, limit, rows, n, more);
+}
+
+int cbd_store_job_list_of(cbd_store *s, const char *tenant, const char *after, int limit,
+                          cbd_job_row **rows, int *n, int *more)
+{
     *rows = NULL;
     *n = 0;
     *more = 0;
@@ -932,9 +1010,10 @@ int cbd_store_job_list(cbd_store *s, const char *after, int limit, cbd_job_row *
     int rc = -1, count = 0;
     sqlite3_stmt *st = prep(s, "SELECT " JOB_COLS " FROM jobs WHERE seq >"
                                " COALESCE((SELECT seq FROM jobs WHERE id = ?1), 0)"
-                               " ORDER BY seq LIMIT ?2");
+                               " AND (?3 IS NULL OR tenant = ?3) ORDER BY seq LIMIT ?2");
     if (st) {
         bind_text(st, 1, after ? after : "");
+        bind_text(st, 3, tenant);
         sqlite3_bind_int(st, 2, limit + 1);
         int r;
         while ((r = sqlite3_step(st)) == SQLITE_ROW && count <= limit)
@@ -1045,4 +1124,237 @@ int cbd_map_file(const char *path, void **data, size_t *size)
 void cbd_unmap_file(void *data, size_t size)
 {
     if (data && size) munmap(data, size);
+}
+
+/* ------------------------------------------------------------- ownership */
+
+static const char *kind_table(const char *kind)
+{
+    return strcmp(kind, "mesh") == 0      ? "meshes"
+           : strcmp(kind, "cage") == 0    ? "cages"
+           : strcmp(kind, "binding") == 0 ? "bindings"
+                                          : NULL;
+}
+
+/* 1 when the query (?1, ?2, ?3 bound to a, b, c; NULL binds NULL) has a
+ * row, its first column copied into by; 0 none, -1 error. Caller holds
+ * the lock. */
+static int any_row3(cbd_store *s, const char *sql, const char *a, const char *b, const char *c,
+                    char by[72])
+{
+    sqlite3_stmt *st = prep(s, sql);
+    if (!st) return -1;
+    bind_text(st, 1, a);
+    bind_text(st, 2, b);
+    bind_text(st, 3, c);
+    int r = sqlite3_step(st), rc = r == SQLITE_ROW ? 1 : r == SQLITE_DONE ? 0 : -1;
+    if (rc == 1 && by) col_copy(st, 0, by, 72);
+    sqlite3_finalize(st);
+    return rc;
+}
+
+static int exec3(cbd_store *s, const char *sql, const char *a, const char *b, const char *c)
+{
+    sqlite3_stmt *st = prep(s, sql);
+    if (!st) return -1;
+    bind_text(st, 1, a);
+    bind_text(st, 2, b);
+    bind_text(st, 3, c);
+    int rc = exec_done(s, st);
+    sqlite3_finalize(st);
+    return rc;
+}
+
+#define OWNS_SQL "SELECT tenant FROM owners WHERE kind = ?1 AND id = ?2 AND tenant = ?3"
+int cbd_store_owns(cbd_store *s, const char *kind, const char *id, const char *tenant)
+{
+    lock(s);
+    int r = any_row3(s, OWNS_SQL, kind, id, tenant, NULL);
+    unlock(s);
+    return r;
+}
+
+int cbd_store_owner_add(cbd_store *s, const char *kind, const char *id, const char *tenant)
+{
+    lock(s);
+    int r = exec3(s, OWN_ADD_SQL, kind, id, tenant);
+    unlock(s);
+    return r;
+}
+
+int cbd_store_claim(cbd_store *s, const char *kind, const char *id, const char *tenant,
+                    int *added)
+{
+    char sql[96];
+    const char *table = kind_table(kind);
+    *added = 0;
+    if (!table) return -1;
+    snprintf(sql, sizeof sql, "SELECT id FROM %s WHERE id = ?1", table);
+    lock(s);
+    int r = any_row3(s, sql, id, NULL, NULL, NULL);
+    if (r == 1) {
+        int owned = any_row3(s, OWNS_SQL, kind, id, tenant, NULL);
+        if (owned == 0) {
+            owned = exec3(s, OWN_ADD_SQL, kind, id, tenant) == 0 ? 1 : -1;
+            *added = owned == 1;
+        }
+        r = owned;
+    }
+    unlock(s);
+    return r;
+}
+
+int cbd_store_release(cbd_store *s, const char *kind, const char *id, const char *tenant,
+                      char by[72], int *gone)
+{
+    const char *table = kind_table(kind);
+    int is_binding = strcmp(kind, "binding") == 0, rc = -1;
+    if (gone) *gone = 0;
+    if (!table) return -1;
+    lock(s);
+    int r = any_row3(s, OWNS_SQL, kind, id, tenant, NULL);
+    if (r != 1) {
+        rc = r == 0 ? 1 : -1;
+        goto done;
+    }
+    if (!is_binding) {
+        const int mesh = strcmp(kind, "mesh") == 0;
+        r = any_row3(s,
+                     mesh ? "SELECT b.id FROM bindings b JOIN owners o ON o.kind = 'binding'"
+                            " AND o.id = b.id AND o.tenant = ?2 WHERE b.mesh = ?1"
+                          : "SELECT b.id FROM bindings b JOIN owners o ON o.kind = 'binding'"
+                            " AND o.id = b.id AND o.tenant = ?2 WHERE b.cage = ?1",
+                     id, tenant, NULL, by);
+        if (r == 0)
+            r = any_row3(s,
+                         mesh ? "SELECT id FROM jobs WHERE mesh = ?1 AND tenant = ?2"
+                                " AND state IN ('queued','running')"
+                              : "SELECT id FROM jobs WHERE cage = ?1 AND tenant = ?2"
+                                " AND state IN ('queued','running')",
+                         id, tenant, NULL, by);
+        if (r != 0) {
+            rc = r == 1 ? 2 : -1;
+            goto done;
+        }
+    }
+    if (exec3(s, "DELETE FROM owners WHERE kind = ?1 AND id = ?2 AND tenant = ?3", kind, id,
+              tenant))
+        goto done;
+    rc = 0;
+    r = any_row3(s, "SELECT tenant FROM owners WHERE kind = ?1 AND id = ?2", kind, id, NULL,
+                 NULL);
+    if (r != 0) goto done; /* another tenant's still (or an error: kept) */
+    char blob[72] = "";
+    if (is_binding) {
+        if (any_row3(s, "SELECT weights FROM bindings WHERE id = ?1", id, NULL, NULL, blob) !=
+            1)
+            goto done;
+    } else {
+        /* Kept while anything at all uses it (an ownerless binding of
+         * before, a job of another tenant): the admin sees it. */
+        const int mesh = strcmp(kind, "mesh") == 0;
+        r = any_row3(s,
+                     mesh ? "SELECT id FROM bindings WHERE mesh = ?1 UNION ALL SELECT id FROM "
+                            "jobs WHERE mesh = ?1 AND state IN ('queued','running')"
+                          : "SELECT id FROM bindings WHERE cage = ?1 UNION ALL SELECT id FROM "
+                            "jobs WHERE cage = ?1 AND state IN ('queued','running')",
+                     id, NULL, NULL, NULL);
+        if (r != 0) goto done;
+        snprintf(blob, sizeof blob, "%s", id);
+    }
+    char sql[96];
+    snprintf(sql, sizeof sql, "DELETE FROM %s WHERE id = ?", table);
+    if (delete_row_then_blob(s, sql, id, blob) == 0 && gone) *gone = 1;
+done:
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_usage(cbd_store *s, const char *tenant, cbd_usage *out)
+{
+    memset(out, 0, sizeof *out);
+    snprintf(out->tenant, sizeof out->tenant, "%s", tenant);
+    int rc = -1;
+    lock(s);
+    sqlite3_stmt *st = prep(s, "SELECT COALESCE(SUM(bl.size), 0), COUNT(o.id) FROM owners o"
+                               " JOIN blobs bl ON bl.id = (CASE o.kind WHEN 'binding' THEN"
+                               " (SELECT weights FROM bindings WHERE id = o.id) ELSE o.id END)"
+                               " WHERE o.tenant = ?");
+    if (!st) goto done;
+    bind_text(st, 1, tenant);
+    if (sqlite3_step(st) != SQLITE_ROW) goto done;
+    out->bytes = sqlite3_column_int64(st, 0);
+    out->objects = sqlite3_column_int64(st, 1);
+    sqlite3_finalize(st);
+    st = prep(s, "SELECT COALESCE(SUM(state = 'queued'), 0), COALESCE(SUM(state = 'running'),"
+                 " 0) FROM jobs WHERE tenant = ? AND state IN ('queued', 'running')");
+    if (!st) goto done;
+    bind_text(st, 1, tenant);
+    if (sqlite3_step(st) != SQLITE_ROW) goto done;
+    out->queued = sqlite3_column_int64(st, 0);
+    out->running = sqlite3_column_int64(st, 1);
+    rc = 0;
+done:
+    sqlite3_finalize(st);
+    unlock(s);
+    return rc;
+}
+
+int cbd_store_tenants(cbd_store *s, char (**names)[64], int *n)
+{
+    *names = NULL;
+    *n = 0;
+    int rc = -1, count = 0, cap = 8;
+    char(*out)[64] = malloc((size_t)cap * sizeof *out);
+    lock(s);
+    sqlite3_stmt *st = out ? prep(s, "SELECT tenant FROM owners UNION SELECT tenant FROM jobs"
+                                     " ORDER BY 1")
+                           : NULL;
+    if (!st) goto done;
+    int r;
+    while ((r = sqlite3_step(st)) == SQLITE_ROW) {
+        if (count == cap) {
+            char(*bigger)[64] = realloc(out, (size_t)cap * 2 * sizeof *out);
+            if (!bigger) goto done;
+            out = bigger;
+            cap *= 2;
+        }
+        col_copy(st, 0, out[count], sizeof out[count]);
+        count++;
+    }
+    if (r == SQLITE_DONE) {
+        rc = 0;
+        *names = out;
+        *n = count;
+        out = NULL;
+    }
+done:
+    sqlite3_finalize(st);
+    unlock(s);
+    free(out);
+    return rc;
+}
+
+int cbd_store_job_latest_of(cbd_store *s, const char *binding, const char *tenant,
+                            cbd_job_row *out)
+{
+    memset(out, 0, sizeof *out);
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "SELECT " JOB_COLS " FROM jobs WHERE binding = ?1 AND"
+                               " tenant = ?2 ORDER BY seq DESC LIMIT 1");
+    if (st) {
+        bind_text(st, 1, binding);
+        bind_text(st, 2, tenant);
+        int r = sqlite3_step(st);
+        if (r == SQLITE_ROW) {
+            read_job(st, out);
+            rc = 1;
+        } else if (r == SQLITE_DONE) {
+            rc = 0;
+        }
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
 }
