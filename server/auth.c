@@ -41,8 +41,8 @@ int cbd_tenant_name_ok(const char *name)
     size_t n = strlen(name);
     if (n == 0 || n >= sizeof((cbd_tenant *)0)->name) return 0;
     for (const char *p = name; *p; p++)
-        if (!((*p >= 'a' && *p <= 'z') || (*p >= 'A' && *p <= 'Z') || (*p >= '0' && *p <= '9') ||
-              *p == '-' || *p == '_' || *p == '.'))
+        if (!((*p >= 'a' && *p <= 'z') || (*p >= 'A' && *p <= 'Z') ||
+              (*p >= '0' && *p <= '9') || *p == '-' || *p == '_' || *p == '.'))
             return 0;
     return 1;
 }
@@ -102,7 +102,8 @@ int cbd_tokens_load(const char *path, cbd_tokens **out, char *msg, size_t cap)
         char name[80], role[16], digest[80];
         long long qb, qj;
         char extra;
-        int k = sscanf(line, "%79s %15s %lld %lld %79s %c", name, role, &qb, &qj, digest, &extra);
+        int k = sscanf(line, "%79s %15s %lld %lld %79s %c", name, role, &qb, &qj, digest,
+                       &extra);
         if (k <= 0) continue; /* blank */
         unsigned char h[32];
         const char *why = NULL;
@@ -117,7 +118,8 @@ int cbd_tokens_load(const char *path, cbd_tokens **out, char *msg, size_t cap)
         else if (strncmp(digest, "sha256:", 7) || hex_decode(digest + 7, h))
             why = "the hash must be sha256: and 64 lowercase hex digits";
         for (size_t i = 0; !why && i < t->n; i++)
-            if (strcmp(t->e[i].t.name, name) == 0) why = "this name is already on an earlier line";
+            if (strcmp(t->e[i].t.name, name) == 0)
+                why = "this name is already on an earlier line";
         if (why) {
             snprintf(msg, cap, "%s:%ld: %s", path, lineno, why);
             rc = -1;
@@ -376,9 +378,9 @@ int cbd_token_main(int argc, char **argv)
             fputs(token_usage, stdout);
             return 0;
         }
-        int takes = strcmp(a, "--tokens") == 0 || (is_add && (strcmp(a, "--role") == 0 ||
-                                                              strcmp(a, "--quota-bytes") == 0 ||
-                                                              strcmp(a, "--quota-jobs") == 0));
+        int takes = strcmp(a, "--tokens") == 0 ||
+                    (is_add && (strcmp(a, "--role") == 0 || strcmp(a, "--quota-bytes") == 0 ||
+                                strcmp(a, "--quota-jobs") == 0));
         if (takes) {
             if (i + 1 >= argc) {
                 fprintf(stderr, "cagebindd token %s: %s: missing value\n", cmd, a);
@@ -389,8 +391,9 @@ int cbd_token_main(int argc, char **argv)
                 file = v;
             } else if (strcmp(a, "--role") == 0) {
                 if (strcmp(v, "admin") && strcmp(v, "user")) {
-                    fprintf(stderr, "cagebindd token add: --role: expected admin or user, got "
-                                    "'%s'\n",
+                    fprintf(stderr,
+                            "cagebindd token add: --role: expected admin or user, got "
+                            "'%s'\n",
                             v);
                     return 2;
                 }
