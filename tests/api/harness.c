@@ -46,6 +46,7 @@ static size_t on_data(char *p, size_t sz, size_t n, void *user)
 }
 
 char g_base[64];
+char g_auth[256];
 
 resp http(const char *method, const char *path, const void *body, size_t len, const char *h1,
           const char *h2)
@@ -61,6 +62,7 @@ resp http(const char *method, const char *path, const void *body, size_t len, co
         hl = curl_slist_append(hl, "Expect:"); /* no 100-continue round trip */
     if (h1) hl = curl_slist_append(hl, h1);
     if (h2) hl = curl_slist_append(hl, h2);
+    if (g_auth[0]) hl = curl_slist_append(hl, g_auth);
     /* A body goes with the type the caller names; else application/json
      * to POST /v1/bindings, as every client sends, and none elsewhere (the
      * server sniffs uploads), never curl's form default, which is refused. */

@@ -31,6 +31,9 @@ typedef struct resp {
  * server_up, put back by server_down; change it only before client threads
  * start. */
 extern char g_base[64];
+/* A header line every request sends besides h1 and h2 ("Authorization:
+ * Bearer ..."), "" for none; change it only while no client thread runs. */
+extern char g_auth[256];
 
 /* One request to g_base + path; h1 and h2 are extra header lines (or NULL).
  * "Expect:" is sent empty unless h1 is an Expect header. A body without a
