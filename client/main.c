@@ -76,7 +76,8 @@ static const cli_command commands[] = {
 static const char usage_tail[] =
     "\n"
     "remote mode: --server URL, or the environment variable CAGEBIND_SERVER=URL,\n"
-    "runs bind, deform, check, devices, jobs and cancel on a cagebindd server.\n"
+    "runs bind, deform, check, devices, jobs and cancel on a cagebindd server;\n"
+    "--token TOKEN (or CAGEBIND_TOKEN=TOKEN) is sent as Authorization: Bearer.\n"
     "formats: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary) in; OBJ, OFF, PLY out;\n"
     "weights are NumPy .npy (float32 or float64, shape (points, columns)), or with\n"
     "--sparse a SciPy CSR .npz; either has a JSON sidecar.\n"
@@ -99,7 +100,7 @@ static void command_usage(const cli_command *c, FILE *f)
 
 void cli_usage(FILE *f)
 {
-    fputs("usage: cagebind [--server URL] COMMAND [ARGS]\n"
+    fputs("usage: cagebind [--server URL] [--token TOKEN] COMMAND [ARGS]\n"
           "       cagebind COMMAND --help\n\ncommands:\n",
           f);
     for (size_t i = 0; i < NCOMMANDS; i++) command_usage(&commands[i], f);
@@ -214,6 +215,15 @@ int main(int argc, char **argv)
         if (strncmp(argv[i], "--server=", 9) == 0) {
             server = argv[i] + 9;
             i++;
+            continue;
+        }
+        /* The token travels to remote.c as CAGEBIND_TOKEN, the variable a
+         * caller may set instead; a flag given wins over it. */
+        if ((strcmp(argv[i], "--token") == 0 && i + 1 < argc) ||
+            strncmp(argv[i], "--token=", 8) == 0) {
+            const char *tok = argv[i][7] == '=' ? argv[i] + 8 : argv[i + 1];
+            if (setenv("CAGEBIND_TOKEN", tok, 1)) return cli_usage_error("--token: no memory");
+            i += argv[i][7] == '=' ? 1 : 2;
             continue;
         }
         return cli_usage_error("unknown option %s", argv[i]);
