@@ -44,12 +44,35 @@ info:
       stored before that keep f64) and converted on download.
     - Every operation refuses a query parameter it does not declare with 400
       (type urn:cagebind:problem:unknown-parameter, the detail naming it).
+    - Access: a daemon started with --tokens FILE needs "Authorization:
+      Bearer TOKEN" on every operation except /livez, /readyz and /ui
+      (401 unauthorized with WWW-Authenticate: Bearer otherwise); /metrics
+      needs an admin token (403 forbidden for a user). Without --tokens
+      the daemon serves loopback only and every client is the admin.
+    - Tenants: every mesh, cage, binding and job belongs to the tenant that
+      made it, and another tenant gets 404 for it on every operation, as
+      for an id that does not exist (422 unknown-reference in a bind
+      request); listings hold a tenant's own. An admin sees everything.
+      Content another tenant stored is new to this one: its first upload
+      is 201, and a bind that exists only for another tenant answers 202
+      with a job of this tenant's own (already succeeded), never 303.
+    - Quotas (per tenant, from the token file): the bytes of what it
+      references, each object in full (507 quota-exceeded, at uploads and
+      at POST /v1/bindings for the weights' bytes), and its queued plus
+      running jobs (429 quota-exceeded with Retry-After). Each tenant's
+      jobs wait in a queue of their own, served in turn. GET /v1/usage
+      shows the figures.
 servers:
   - url: http://127.0.0.1:8080
+# A bearer token when the daemon runs with --tokens; none without.
+security:
+  - bearer: []
+  - {}
 paths:
   /livez:
     get:
       operationId: getLivez
+      security: []
       summary: Liveness (the process answers).
       responses:
         "200":
@@ -61,6 +84,7 @@ paths:
   /readyz:
     get:
       operationId: getReadyz
+      security: []
       summary: Readiness (workers created and warmed up; queued jobs recovered).
       responses:
         "200":
@@ -76,6 +100,8 @@ paths:
                   engine: {type: string, description: 'what binds run on: "opencl-fp32 on <device>" or "cpu"'}
                   fallback: {type: boolean, description: the CPU runs although OpenCL was asked for (--engine opencl, or auto on a host with a device)}
                   fallback_reason: {type: string, description: why, when fallback is true}
+                  auth: {enum: [tokens, loopback, insecure], description: 'how clients are told apart: bearer tokens (--tokens), none on a loopback address, or none by --insecure-no-auth'}
+                  warning: {type: string, description: present when auth is insecure}
         "400": {$ref: "#/components/responses/Problem"}
         "503":
           description: Not ready yet (Retry-After 1)
@@ -95,6 +121,28 @@ paths:
       responses:
         "200": {description: Metrics, content: {text/plain: {schema: {type: string}}}}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Problem"}
+  /v1/usage:
+    get:
+      operationId: getUsage
+      summary: What each tenant references and runs.
+      description: |
+        An admin gets every tenant of the token file and of the store; a
+        user only itself. bytes counts every blob the tenant references
+        (meshes, cages, weights) in full, shared with another tenant or not.
+      responses:
+        "200":
+          description: Usage per tenant
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [tenants]
+                properties:
+                  tenants: {type: array, items: {$ref: "#/components/schemas/Usage"}}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
   /v1/openapi.yaml:
     get:
       operationId: getOpenapi
@@ -102,6 +150,7 @@ paths:
       responses:
         "200": {description: The OpenAPI document, content: {application/yaml: {schema: {type: string}}}}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
   /v1/devices:
     get:
@@ -121,6 +170,7 @@ paths:
                   workers: {type: integer}
                   version: {type: string}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
   /ui:
     get:
       operationId: getViewerRedirect
@@ -210,6 +260,7 @@ paths:
         "200": {$ref: "#/components/responses/MeshCreated"}
         "201": {$ref: "#/components/responses/MeshCreated"}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
@@ -231,6 +282,7 @@ paths:
                   meshes: {type: array, items: {$ref: "#/components/schemas/Object"}}
                   next: {type: [string, "null"]}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
   /v1/meshes/{id}:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -247,6 +299,7 @@ paths:
         "200": {$ref: "#/components/responses/ObjectOrFile"}
         "304": {description: Not modified (If-None-Match)}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
     head:
       operationId: headMesh
@@ -268,6 +321,7 @@ paths:
       responses:
         "204": {description: Deleted}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
   /v1/meshes/{id}/geometry:
@@ -290,6 +344,7 @@ paths:
           content: {application/json: {schema: {$ref: "#/components/schemas/Geometry"}}}
         "304": {description: Not modified (If-None-Match)}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
   /v1/cages:
     post:
@@ -308,6 +363,7 @@ paths:
         "200": {$ref: "#/components/responses/CageCreated"}
         "201": {$ref: "#/components/responses/CageCreated"}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
@@ -329,6 +385,7 @@ paths:
                   cages: {type: array, items: {$ref: "#/components/schemas/Object"}}
                   next: {type: [string, "null"]}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
   /v1/cages/{id}:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -341,6 +398,7 @@ paths:
         "200": {$ref: "#/components/responses/ObjectOrFile"}
         "304": {description: Not modified}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
     head:
       operationId: headCage
@@ -361,6 +419,7 @@ paths:
       responses:
         "204": {description: Deleted}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
   /v1/cages/{id}/geometry:
@@ -383,6 +442,7 @@ paths:
           content: {application/json: {schema: {$ref: "#/components/schemas/Geometry"}}}
         "304": {description: Not modified (If-None-Match)}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
   /v1/bindings:
     post:
@@ -436,6 +496,7 @@ paths:
             Deform: {operationId: deformBinding, parameters: {id: "$response.body#/binding"}}
             DeleteBinding: {operationId: deleteBinding, parameters: {id: "$response.body#/binding"}}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
@@ -470,6 +531,7 @@ paths:
                   bindings: {type: array, items: {$ref: "#/components/schemas/Binding"}}
                   next: {type: [string, "null"]}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
   /v1/bindings/{id}:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -493,6 +555,7 @@ paths:
             DeleteBinding: {operationId: deleteBinding, parameters: {id: "$response.body#/id"}}
         "304": {description: Not modified}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
     delete:
       operationId: deleteBinding
@@ -501,6 +564,7 @@ paths:
       responses:
         "204": {description: Deleted}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
   /v1/bindings/{id}/sidecar:
     parameters:
@@ -520,6 +584,7 @@ paths:
           content: {application/json: {schema: {$ref: "#/components/schemas/Sidecar"}}}
         "304": {description: Not modified}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
   /v1/bindings/{id}/weights:
     parameters:
@@ -558,6 +623,7 @@ paths:
           content: {application/x-npy: {schema: {type: string, format: binary}}}
         "304": {description: Not modified}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
         "416":
           description: Range not satisfiable; Content-Range bytes */LENGTH.
@@ -634,6 +700,7 @@ paths:
             model/x-off: {schema: {type: string}}
             application/ply: {schema: {type: string, format: binary}}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
@@ -657,6 +724,7 @@ paths:
                   jobs: {type: array, items: {$ref: "#/components/schemas/Job"}}
                   next: {type: [string, "null"]}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
   /v1/jobs/{id}:
     parameters:
       - {$ref: "#/components/parameters/jobId"}
@@ -670,6 +738,7 @@ paths:
           links:
             GetBinding: {operationId: getBinding, parameters: {id: "$response.body#/binding"}}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
     delete:
       operationId: deleteJob
@@ -682,6 +751,7 @@ paths:
       responses:
         "204": {description: Deleted}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
   /v1/jobs/{id}:cancel:
@@ -703,9 +773,15 @@ paths:
           description: Cancel requested
           content: {application/json: {schema: {$ref: "#/components/schemas/Job"}}}
         "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
 components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: a token printed by `cagebindd token add` (cb_ and 43 base64url characters)
   parameters:
     id:
       name: id
@@ -764,6 +840,12 @@ components:
       description: RFC 9457 problem
       content:
         application/problem+json: {schema: {$ref: "#/components/schemas/Problem"}}
+    Unauthorized:
+      description: No token, or one that is not valid (only with --tokens)
+      headers:
+        WWW-Authenticate: {required: true, schema: {type: string}, description: 'Bearer realm="cagebind", with error="invalid_token" for a wrong one'}
+      content:
+        application/problem+json: {schema: {$ref: "#/components/schemas/Problem"}}
     MeshCreated:
       description: Mesh summary (201 stored now, 200 the same bytes were stored before)
       headers:
@@ -801,6 +883,18 @@ components:
         application/ply: {schema: {type: string, format: binary}}
         model/stl: {schema: {type: string, format: binary}}
   schemas:
+    Usage:
+      type: object
+      required: [tenant, role, bytes, objects, jobs_queued, jobs_running, quota_bytes, quota_jobs]
+      properties:
+        tenant: {type: string}
+        role: {enum: [admin, user]}
+        bytes: {type: integer, minimum: 0}
+        objects: {type: integer, minimum: 0, description: meshes, cages and bindings it owns}
+        jobs_queued: {type: integer, minimum: 0}
+        jobs_running: {type: integer, minimum: 0}
+        quota_bytes: {type: integer, minimum: 0, description: 0 is no limit}
+        quota_jobs: {type: integer, minimum: 0, description: 0 is no limit}
     ContentId:
       type: string
       pattern: "^sha256:[0-9a-f]{64}$"

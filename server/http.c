@@ -1084,9 +1084,9 @@ static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
         cbd_log_escape(st->rq.method, method, sizeof method);
         cbd_log_escape(st->rq.path ? st->rq.path : "?", path, sizeof path);
         cbd_log(level,
-                "req=%s client=%s tenant=%s method=\"%s\" path=\"%s\" status=%d ms=%.2f%s",
-                st->rq.id, st->rq.client, st->rq.tenant.name[0] ? st->rq.tenant.name : "-",
-                method, path, status, (cbd_mono() - st->t0) * 1e3,
+                "req=%s client=%s method=\"%s\" path=\"%s\" status=%d ms=%.2f tenant=%s%s",
+                st->rq.id, st->rq.client, method, path, status, (cbd_mono() - st->t0) * 1e3,
+                st->rq.tenant.name[0] ? st->rq.tenant.name : "-",
                 toe == MHD_REQUEST_TERMINATED_COMPLETED_OK ? "" : " aborted=1");
     }
     state_free(st);
@@ -1161,13 +1161,14 @@ static unsigned long long raise_fd_limit(void)
     return rl.rlim_cur == RLIM_INFINITY ? ULLONG_MAX : (unsigned long long)rl.rlim_cur;
 }
 
-/* 127.0.0.0/8, ::1 and ::ffff:127.x.y.z: only this host can connect. */
+/* 127.0.0.0/8, ::1 and ::ffff:127.x.y.z: only this host can connect. 1
+ * loopback, 0 not, -1 not an address (refused later, as such). */
 static int loopback_address(const char *host)
 {
     struct in_addr a4;
     struct in6_addr a6;
     if (inet_pton(AF_INET, host, &a4) == 1) return (ntohl(a4.s_addr) >> 24) == 127;
-    if (inet_pton(AF_INET6, host, &a6) != 1) return 0;
+    if (inet_pton(AF_INET6, host, &a6) != 1) return -1;
     if (IN6_IS_ADDR_LOOPBACK(&a6)) return 1;
     return IN6_IS_ADDR_V4MAPPED(&a6) && a6.s6_addr[12] == 127;
 }
@@ -1202,7 +1203,7 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
         snprintf(msg, cap, "out of memory");
         goto fail;
     }
-    if (!cfg->tokens[0] && !cfg->insecure_no_auth && !loopback_address(cfg->listen_host)) {
+    if (!cfg->tokens[0] && !cfg->insecure_no_auth && loopback_address(cfg->listen_host) == 0) {
         snprintf(msg, cap,
                  "refusing to listen on %s without authentication: anyone who can reach it "
                  "could read and delete every upload and binding. Make a token file "

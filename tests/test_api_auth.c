@@ -74,11 +74,12 @@ static long status_of(const char *method, const char *path)
 }
 
 /* Asserts the 404 an unknown id gets, with its slug. */
-static void assert_not_found(const char *method, const char *path, const void *body,
-                             size_t len, const char *ctype)
+static void assert_not_found(const char *method, const char *path, const void *body, size_t len,
+                             const char *ctype)
 {
     resp r = http(method, path, body, len, ctype, NULL);
-    if (r.status != 404) fprintf(stderr, "%s %s: %ld %.*s\n", method, path, r.status, (int)r.len, r.body);
+    if (r.status != 404)
+        fprintf(stderr, "%s %s: %ld %.*s\n", method, path, r.status, (int)r.len, r.body);
     assert_int_equal(r.status, 404);
     if (strcmp(method, "HEAD") != 0) json_decref(assert_problem(&r, 404, "not-found"));
     resp_free(&r);
@@ -87,7 +88,8 @@ static void assert_not_found(const char *method, const char *path, const void *b
 static json_t *get_json(const char *path, long expect)
 {
     resp r = http("GET", path, NULL, 0, NULL, NULL);
-    if (r.status != expect) fprintf(stderr, "GET %s: %ld %.*s\n", path, r.status, (int)r.len, r.body);
+    if (r.status != expect)
+        fprintf(stderr, "GET %s: %ld %.*s\n", path, r.status, (int)r.len, r.body);
     assert_int_equal(r.status, expect);
     json_t *o = body_json(&r);
     resp_free(&r);
@@ -338,7 +340,8 @@ static void quotas_answer_507_for_bytes_and_429_for_jobs(void **state)
     pair_make(&p, "quotas");
     assert_true(p.mesh_len > 2000 && p.cage_len < 2000);
     as(carol);
-    resp r = http("POST", "/v1/meshes", p.mesh_obj, p.mesh_len, "Content-Type: model/obj", NULL);
+    resp r = http("POST", "/v1/meshes", p.mesh_obj, p.mesh_len, "Content-Type: model/obj",
+                  NULL);
     json_t *o = assert_problem(&r, 507, "quota-exceeded");
     assert_non_null(strstr(detail_of(o), "quota of 2000 bytes"));
     json_decref(o);
@@ -394,8 +397,8 @@ static void one_tenants_full_queue_does_not_starve_another(void **state)
     for (int i = 0; i < 5; i++) {
         as(who[i]);
         const api_pair *p = i < 3 ? &pa : &pb;
-        assert_int_equal(post_binding(p->mesh_id, p->cage_id, method[i], prec[i], "{}", jobs[i], NULL),
-                         202);
+        assert_int_equal(
+            post_binding(p->mesh_id, p->cage_id, method[i], prec[i], "{}", jobs[i], NULL), 202);
     }
     cbd_jobs_pause(cbd_server_jobs(t.s.srv), 0);
     as(t.admin);
