@@ -11,16 +11,31 @@
 
   /* ------------------------------------------------------------ the API */
 
-  /* Every call goes through here: an Authorization header, once the server
-   * has tokens, is added in headers() alone. */
+  /* Every call goes through here. A server started with --tokens answers
+   * 401: the viewer asks for a token once, keeps it for this tab
+   * (sessionStorage) and sends it as a bearer token on every call. */
+  const TOKEN_KEY = 'cagebind.token';
   const api = {
     headers() {
-      return {};
+      const t = sessionStorage.getItem(TOKEN_KEY);
+      return t ? { Authorization: 'Bearer ' + t } : {};
     },
     async fetch(path, opts) {
       opts = opts || {};
-      const headers = Object.assign({}, this.headers(), opts.headers || {});
-      const r = await fetch(path, Object.assign({}, opts, { headers }));
+      const call = () =>
+        fetch(path, Object.assign({}, opts, {
+          headers: Object.assign({}, this.headers(), opts.headers || {}),
+        }));
+      let r = await call();
+      if (r.status === 401 && !this.asked) {
+        this.asked = true;
+        const t = window.prompt('This cagebind server needs an API token (cagebindd token add):');
+        if (t && t.trim()) {
+          sessionStorage.setItem(TOKEN_KEY, t.trim());
+          r = await call();
+        }
+      }
+      if (r.status !== 401) this.asked = false;
       if (!r.ok) {
         let detail = r.status + ' ' + r.statusText;
         try {
