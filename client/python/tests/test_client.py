@@ -269,6 +269,22 @@ def test_a_token_is_sent_as_a_bearer_authorization(daemon, bindings):
     assert "Authorization: Bearer s3cret" in proxy.requests[0]
 
 
+def test_a_daemon_with_tokens_serves_the_client_with_its_token_only(tmp_path, files):
+    from conftest import start_daemon
+    tokens = str(tmp_path / "tokens")
+    tok = subprocess.run([os.path.join(BUILD, "cagebindd"), "token", "add", "--tokens", tokens,
+                          "anna"], check=True, capture_output=True, text=True).stdout.strip()
+    p, url = start_daemon(tmp_path / "data", "--workers", "1", "--tokens", tokens)
+    try:
+        with pytest.raises(cagebind.CagebindError) as e:
+            cagebind.Client(url).upload_cage(files["cage"])
+        assert e.value.status == 401
+        assert cagebind.Client(url, token=tok).upload_cage(files["cage"]).id.startswith("sha256:")
+    finally:
+        p.terminate()
+        p.wait(10)
+
+
 @pytest.mark.skipif(os.environ.get("CAGEBIND_TEST_INSTALLED") != "1",
                     reason="run from the source tree")
 def test_the_package_under_test_is_the_pip_installed_one():
