@@ -26,16 +26,19 @@
         fetch(path, Object.assign({}, opts, {
           headers: Object.assign({}, this.headers(), opts.headers || {}),
         }));
+      const sent = this.headers().Authorization;
       let r = await call();
-      if (r.status === 401 && !this.asked) {
-        this.asked = true;
-        const t = window.prompt('This cagebind server needs an API token (cagebindd token add):');
-        if (t && t.trim()) {
-          sessionStorage.setItem(TOKEN_KEY, t.trim());
-          r = await call();
+      if (r.status === 401) {
+        /* One question for all the calls that got 401 together. */
+        if (!this.asking) {
+          this.asking = Promise.resolve().then(() => {
+            const t = window.prompt('This cagebind server needs an API token (cagebindd token add):');
+            if (t && t.trim()) sessionStorage.setItem(TOKEN_KEY, t.trim());
+          });
         }
+        await this.asking;
+        if (this.headers().Authorization !== sent) r = await call();
       }
-      if (r.status !== 401) this.asked = false;
       if (!r.ok) {
         let detail = r.status + ' ' + r.statusText;
         try {

@@ -53,6 +53,10 @@ class Browser:
             raise CDPError("chromium not found (Debian package chromium; or set CB_CHROMIUM)")
         self.width, self.height, self.timeout = width, height, timeout
         self.console, self.exceptions, self.requests = [], [], []
+        # JavaScript dialogs (alert, confirm, prompt): each one's message is
+        # recorded and accepted, a prompt with prompt_answer.
+        self.dialogs, self.prompt_answer = [], ""
+
         self._by_id = {}
         self._next = 0
         self._replies = {}
@@ -195,6 +199,16 @@ class Browser:
             d = p.get("exceptionDetails", {})
             exc = d.get("exception", {})
             self.exceptions.append(exc.get("description") or d.get("text", "exception"))
+        elif method == "Page.javascriptDialogOpening":
+            self.dialogs.append(p.get("message", ""))
+            # Sent from the reader thread without waiting: its reply is read
+            # here, and the page stays blocked until it is answered.
+            with self._cond:
+                self._next += 1
+                mid = self._next
+            self._ws.send(json.dumps({"id": mid, "method": "Page.handleJavaScriptDialog",
+                                      "params": {"accept": True,
+                                                 "promptText": self.prompt_answer}}))
         elif method == "Network.requestWillBeSent":
             r = p.get("request", {})
             self._by_id[p["requestId"]] = entry = {

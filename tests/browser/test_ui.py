@@ -87,13 +87,16 @@ def model_and_cage():
 
 
 class Api:
-    def __init__(self, base):
+    def __init__(self, base, token=None):
         self.base = base
+        self.token = token
 
     def request(self, method, path, body=None, ctype=None):
         req = urllib.request.Request(self.base + path, data=body, method=method)
         if ctype:
             req.add_header("Content-Type", ctype)
+        if self.token:
+            req.add_header("Authorization", "Bearer " + self.token)
         with urllib.request.urlopen(req, timeout=60) as r:
             return r.status, dict(r.headers), r.read()
 
@@ -500,3 +503,50 @@ def test_the_ui_lists_meshes_cages_and_bindings(browser, daemon):
     options = browser.evaluate("Array.from(document.querySelectorAll('#binding-select option')).map(o => o.value)")
     assert daemon["mvc"] in options and daemon["green"] in options
     assert_clean(browser, daemon)
+
+
+def test_on_a_server_with_tokens_the_viewer_asks_once_and_sends_the_token(browser, daemon):
+    d = tempfile.mkdtemp(prefix="cb-ui-tokens-")
+    exe = os.path.join(BUILD, "cagebindd")
+    token = subprocess.run([exe, "token", "add", "--tokens", os.path.join(d, "tokens"), "anna"],
+                           check=True, capture_output=True, text=True).stdout.strip()
+    log = open(os.path.join(d, "daemon.log"), "w")
+    proc = subprocess.Popen(
+        [exe, "--listen", "127.0.0.1:0", "--data-dir", os.path.join(d, "data"), "--workers", "1",
+         "--engine", "cpu", "--tokens", os.path.join(d, "tokens")],
+        stdout=subprocess.PIPE, stderr=log, text=True)
+    try:
+        base = proc.stdout.readline().split()[-1]
+        api = Api(base, token)
+        for _ in range(200):
+            try:
+                if api.request("GET", "/readyz")[0] == 200:
+                    break
+            except Exception:
+                time.sleep(0.05)
+        v, f, cv, cf = model_and_cage()
+        binding = api.bind(api.upload("/v1/meshes", obj_text(v, f, "token model")),
+                           api.upload("/v1/cages", obj_text(cv, cf, "token cage")), "mvc")
+        browser.dialogs.clear()
+        browser.prompt_answer = token
+        browser.navigate(base + "/ui/?binding=" + binding + "&test=1")
+        browser.wait_for("window.__cagebind && window.__cagebind.ready", timeout=90)
+        assert browser.evaluate("window.__cagebind.errors") == []
+        assert len(browser.dialogs) == 1 and "token" in browser.dialogs[0], browser.dialogs
+        assert browser.evaluate("sessionStorage.getItem('cagebind.token')") == token
+        # A reload keeps the token of this tab: no second question.
+        browser.navigate(base + "/ui/?binding=" + binding + "&test=1")
+        browser.wait_for("window.__cagebind && window.__cagebind.ready", timeout=90)
+        assert browser.evaluate("window.__cagebind.errors") == []
+        assert len(browser.dialogs) == 1
+        log.flush()
+        assert "tenant=anna" in open(os.path.join(d, "daemon.log")).read()
+    finally:
+        browser.prompt_answer = ""
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+        subprocess.run(["rm", "-rf", d])
