@@ -60,6 +60,35 @@ static int visible(const cbd_request *rq, const char *kind, const char *id)
     return cbd_store_owns(cbd_server_store(rq->srv), kind, id, rq->tenant.name);
 }
 
+/* What a user sees of a shared object is its own: "created" is when it
+ * uploaded or bound it and a binding's "job" its own job, never another
+ * tenant's. Takes text (JSON, malloc'ed) and returns it, rewritten for a
+ * user. */
+static char *own_view(const cbd_request *rq, const char *kind, const char *id, char *text)
+{
+    double since = 0;
+    cbd_store *store = cbd_server_store(rq->srv);
+    if (rq->tenant.admin || !text ||
+        cbd_store_owner_since(store, kind, id, rq->tenant.name, &since) != 1)
+        return text;
+    json_t *o = json_loads(text, 0, NULL);
+    char c[32], *out = NULL;
+    cbd_rfc3339(since, c);
+    if (json_is_object(o) && json_object_get(o, "created"))
+        json_object_set_new(o, "created", json_string(c));
+    if (json_is_object(o) && strcmp(kind, "binding") == 0 && json_object_get(o, "job")) {
+        cbd_job_row j;
+        if (cbd_store_job_latest_of(store, id, rq->tenant.name, &j) == 1)
+            json_object_set_new(o, "job", json_string(j.id));
+        cbd_job_row_free(&j);
+    }
+    out = json_is_object(o) ? json_dumps(o, JSON_COMPACT) : NULL;
+    json_decref(o);
+    if (!out) return text;
+    free(text);
+    return out;
+}
+
 /* The same for a job, by the tenant that submitted it. */
 static int job_visible(const cbd_request *rq, const cbd_job_row *j)
 {
@@ -175,7 +204,11 @@ static void list_reply(cbd_request *rq, cbd_reply *rp, const char *table, cbd_li
         return;
     }
     json_t *arr = json_array();
+    const char *kind = strcmp(table, "meshes") == 0  ? "mesh"
+                       : strcmp(table, "cages") == 0 ? "cage"
+                                                     : "binding";
     for (int i = 0; i < n; i++) {
+        items[i].json = own_view(rq, kind, items[i].id, items[i].json);
         json_t *o = json_loads(items[i].json, 0, NULL);
         json_array_append_new(arr, o ? o : json_pack("{s:s}", "id", items[i].id));
     }
@@ -357,6 +390,7 @@ static void upload(cbd_request *rq, cbd_reply *rp, int is_cage)
     if (have == 1 && mine >= 0)
         have = cbd_store_claim(store, kind, rq->body_id, rq->tenant.name, &added);
     if (have == 1) {
+        summary = own_view(rq, kind, rq->body_id, summary);
         cbd_reply_body(rp, added ? 201 : 200, JSON_TYPE, summary, strlen(summary));
         summary = NULL;
         cbd_reply_header(rp, MHD_HTTP_HEADER_LOCATION, "/v1/%s/%s", table, rq->body_id);
@@ -512,6 +546,14 @@ static void get_object(cbd_request *rq, cbd_reply *rp, int is_cage)
         close(fd);
         fd = -1;
     }
+    /* A user's copy dates from its own upload. */
+    double since = 0;
+    if (fd >= 0 && !rq->tenant.admin &&
+        cbd_store_owner_since(cbd_server_store(rq->srv), is_cage ? "cage" : "mesh", id,
+                              rq->tenant.name, &since) == 1 &&
+        (time_t)since > sb.st_mtime)
+        sb.st_mtime = (time_t)since;
+    summary = own_view(rq, is_cage ? "cage" : "mesh", id, summary);
     if (download) {
         if (fd < 0)
             cbd_reply_problem(rp, rq, 500, "store-failed", "the blob of %s is missing", id);
@@ -1237,6 +1279,7 @@ static void h_get_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
         if (cbd_etag_matches(rq, b.id)) {
             reply_not_modified(rp, b.id);
         } else {
+            b.meta = own_view(rq, "binding", b.id, b.meta);
             cbd_reply_body(rp, 200, JSON_TYPE, b.meta, strlen(b.meta));
             b.meta = NULL;
             cbd_reply_header(rp, MHD_HTTP_HEADER_ETAG, "\"%s\"", b.id);

@@ -283,6 +283,10 @@ int cbd_store_owner_add(cbd_store *s, const char *kind, const char *id, const ch
  * -1 error. */
 int cbd_store_claim(cbd_store *s, const char *kind, const char *id, const char *tenant,
                     int *added);
+/* When tenant became an owner (seconds since the epoch): 1, 0 not an
+ * owner, -1 error. */
+int cbd_store_owner_since(cbd_store *s, const char *kind, const char *id, const char *tenant,
+                          double *created);
 /* A tenant's delete: its ownership goes, and the object with its blob when
  * no owner is left and nothing uses it. 0 released, 1 not owned, 2 in use
  * by one of the tenant's own bindings or unfinished jobs (*by), -1 error.

@@ -1358,3 +1358,23 @@ int cbd_store_job_latest_of(cbd_store *s, const char *binding, const char *tenan
     unlock(s);
     return rc;
 }
+
+int cbd_store_owner_since(cbd_store *s, const char *kind, const char *id, const char *tenant,
+                          double *created)
+{
+    lock(s);
+    int rc = -1;
+    sqlite3_stmt *st = prep(s, "SELECT created FROM owners WHERE kind = ?1 AND id = ?2"
+                               " AND tenant = ?3");
+    if (st) {
+        bind_text(st, 1, kind);
+        bind_text(st, 2, id);
+        bind_text(st, 3, tenant);
+        int r = sqlite3_step(st);
+        if (r == SQLITE_ROW) *created = sqlite3_column_double(st, 0);
+        rc = r == SQLITE_ROW ? 1 : r == SQLITE_DONE ? 0 : -1;
+        sqlite3_finalize(st);
+    }
+    unlock(s);
+    return rc;
+}

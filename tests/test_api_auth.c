@@ -240,6 +240,7 @@ static void identical_content_is_new_to_each_tenant(void **state)
     upload("/v1/meshes", p.mesh_obj, p.mesh_len, 200, id);
     bind_done(&p, "mvc", "fp64", "{}", binding);
 
+    usleep(20000); /* bob's upload is later by the clock's milliseconds */
     as(t.bob);
     upload("/v1/meshes", p.mesh_obj, p.mesh_len, 201, id);
     assert_string_equal(id, p.mesh_id);
@@ -253,6 +254,22 @@ static void identical_content_is_new_to_each_tenant(void **state)
     assert_string_equal(jstr(j, "binding"), binding);
     json_decref(j);
     assert_int_equal(post_binding(p.mesh_id, p.cage_id, "mvc", "fp64", "{}", NULL, NULL), 303);
+    /* What he reads is his: his job, his time of upload. */
+    snprintf(path, sizeof path, "/v1/bindings/%s", binding);
+    json_t *meta = get_json(path, 200);
+    assert_string_equal(jstr(meta, "job"), job);
+    json_decref(meta);
+    json_t *bl = get_json("/v1/bindings", 200);
+    assert_string_equal(jstr(json_array_get(json_object_get(bl, "bindings"), 0), "job"), job);
+    json_decref(bl);
+    as(t.alice);
+    snprintf(path, sizeof path, "/v1/meshes/%s", p.mesh_id);
+    json_t *am = get_json(path, 200);
+    as(t.bob);
+    json_t *bm = get_json(path, 200);
+    assert_true(strcmp(jstr(bm, "created"), jstr(am, "created")) > 0);
+    json_decref(am);
+    json_decref(bm);
     snprintf(path, sizeof path, "/v1/bindings/%s/weights", binding);
     assert_int_equal(status_of("GET", path), 200);
     /* His delete is his: in use by his binding first, then gone for him
