@@ -96,6 +96,8 @@ static json_t *get_json(const char *path, long expect)
     return o;
 }
 
+static long long usage_bytes(json_t *u, const char *tenant, long long *queued);
+
 /* ------------------------------------------------------------------ tests */
 
 static void requests_without_a_valid_token_get_401_with_www_authenticate(void **state)
@@ -298,6 +300,47 @@ static void identical_content_is_new_to_each_tenant(void **state)
     char blob[400];
     cbd_store_blob_path(cbd_server_store(t.s.srv), p.mesh_id, blob, sizeof blob);
     assert_int_equal(access(blob, F_OK), -1);
+    pair_free(&p);
+    tenants_down(&t);
+}
+
+static void another_tenants_queued_bind_is_not_shared_but_run_for_each(void **state)
+{
+    (void)state;
+    tenants t;
+    tenants_up(&t, 1);
+    api_pair p;
+    char aj[64], bj[64], id[80];
+    pair_make(&p, "queued_twice");
+    as(t.alice);
+    upload("/v1/meshes", p.mesh_obj, p.mesh_len, 201, p.mesh_id);
+    upload("/v1/cages", p.cage_obj, p.cage_len, 201, p.cage_id);
+    as(t.bob);
+    upload("/v1/meshes", p.mesh_obj, p.mesh_len, 201, id);
+    upload("/v1/cages", p.cage_obj, p.cage_len, 201, id);
+    cbd_jobs_pause(cbd_server_jobs(t.s.srv), 1);
+    as(t.alice);
+    assert_int_equal(post_binding(p.mesh_id, p.cage_id, "green", "fp64", "{}", aj, NULL), 202);
+    assert_int_equal(post_binding(p.mesh_id, p.cage_id, "green", "fp64", "{}", id, NULL), 202);
+    assert_string_equal(id, aj); /* her own queued job, found again */
+    as(t.bob);
+    assert_int_equal(post_binding(p.mesh_id, p.cage_id, "green", "fp64", "{}", bj, NULL), 202);
+    assert_string_not_equal(bj, aj);
+    json_t *u = get_json("/v1/usage", 200);
+    long long queued = -1;
+    usage_bytes(u, "bob", &queued);
+    assert_int_equal(queued, 1);
+    json_decref(u);
+    cbd_jobs_pause(cbd_server_jobs(t.s.srv), 0);
+    json_t *j = wait_job(bj, 60);
+    assert_non_null(j);
+    assert_string_equal(jstr(j, "state"), "succeeded");
+    json_decref(j);
+    as(t.alice);
+    j = wait_job(aj, 60);
+    assert_non_null(j);
+    assert_string_equal(jstr(j, "state"), "succeeded");
+    json_decref(j);
     pair_free(&p);
     tenants_down(&t);
 }
@@ -577,6 +620,7 @@ int main(void)
         cmocka_unit_test(requests_without_a_valid_token_get_401_with_www_authenticate),
         cmocka_unit_test(another_tenant_gets_404_on_every_route_of_an_object),
         cmocka_unit_test(identical_content_is_new_to_each_tenant),
+        cmocka_unit_test(another_tenants_queued_bind_is_not_shared_but_run_for_each),
         cmocka_unit_test(usage_charges_each_tenant_all_it_references),
         cmocka_unit_test(quotas_answer_507_for_bytes_and_429_for_jobs),
         cmocka_unit_test(one_tenants_full_queue_does_not_starve_another),
