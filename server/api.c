@@ -1181,6 +1181,13 @@ static void h_post_binding(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     req.params = canon;
     admission adm;
     admit_bind(rq, store, m, precision, canon, npoints, cage, &adm);
+    /* A binding another tenant made is not computed again: only this
+     * tenant's quota can refuse it. */
+    if (adm.status) {
+        cbd_binding_row eb;
+        if (cbd_store_binding_get(store, req.binding, &eb) == 1) adm.status = 0;
+        cbd_binding_row_free(&eb);
+    }
     if (adm.status == 0 && adm.bytes > 0 && rq->tenant.quota_bytes > 0) {
         cbd_reply quota;
         memset(&quota, 0, sizeof quota);

@@ -345,6 +345,32 @@ static void another_tenants_queued_bind_is_not_shared_but_run_for_each(void **st
     tenants_down(&t);
 }
 
+static void a_binding_another_tenant_made_is_not_refused_as_too_large(void **state)
+{
+    (void)state;
+    tenants t;
+    tenants_up(&t, 1);
+    api_pair p;
+    char binding[80], job[64];
+    as(t.alice);
+    pair_setup(&p, "admitted_once");
+    bind_done(&p, "mvc", "fp64", "{}", binding);
+    as(t.bob);
+    upload("/v1/meshes", p.mesh_obj, p.mesh_len, 201, p.mesh_id);
+    upload("/v1/cages", p.cage_obj, p.cage_len, 201, p.cage_id);
+    server_down(&t.s, 0);
+    t.s.cfg.max_weights = 8; /* below any bind's weights */
+    server_up(&t.s);
+    assert_int_equal(post_binding(p.mesh_id, p.cage_id, "mvc", "fp64", "{}", job, NULL), 202);
+    json_t *j = wait_job(job, 60);
+    assert_string_equal(jstr(j, "state"), "succeeded");
+    json_decref(j);
+    assert_int_equal(post_binding(p.mesh_id, p.cage_id, "green", "fp64", "{}", NULL, NULL),
+                     413);
+    pair_free(&p);
+    tenants_down(&t);
+}
+
 static long long usage_bytes(json_t *u, const char *tenant, long long *queued)
 {
     json_t *arr = json_object_get(u, "tenants"), *e;
@@ -622,6 +648,7 @@ int main(void)
         cmocka_unit_test(identical_content_is_new_to_each_tenant),
         cmocka_unit_test(another_tenants_queued_bind_is_not_shared_but_run_for_each),
         cmocka_unit_test(usage_charges_each_tenant_all_it_references),
+        cmocka_unit_test(a_binding_another_tenant_made_is_not_refused_as_too_large),
         cmocka_unit_test(quotas_answer_507_for_bytes_and_429_for_jobs),
         cmocka_unit_test(one_tenants_full_queue_does_not_starve_another),
         cmocka_unit_test(a_reloaded_token_file_takes_effect_and_a_broken_one_changes_nothing),
