@@ -395,7 +395,7 @@ static int check_rows(cbd_store *st, char (*named)[80], int cap)
     for (int t = 0; t < 2; t++) {
         cbd_list_item *items;
         int count, more;
-        cbd_list_query q = {NULL, 1000, NULL, NULL, NULL};
+        cbd_list_query q = {.limit = 1000};
         assert_int_equal(cbd_store_list(st, tables[t], &q, &items, &count, &more), 0);
         for (int i = 0; i < count; i++) {
             char blob[80], path[1200], got[80];
