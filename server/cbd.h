@@ -71,11 +71,15 @@ typedef struct cbd_config {
     int port;             /* 0 = pick a free port */
     char data_dir[1024];
     int workers;                /* bind job workers */
-    int request_workers;        /* offloaded request work (parse, deform) */
+    int request_workers;        /* offloaded request work (deform) */
     int http_threads;           /* libmicrohttpd thread pool */
     int max_connections;        /* open connections, all clients together */
     int max_connections_per_ip; /* open connections of one client address */
     int idle_timeout;           /* seconds a connection may stay silent */
+    int request_timeout;        /* seconds to receive one request's header and body */
+    int upload_workers;         /* offloaded upload parsing, apart from deforms */
+    char tls_cert[1024];        /* PEM certificate chain; "" = plain HTTP */
+    char tls_key[1024];         /* PEM private key of tls_cert */
     size_t max_body;            /* bytes of one request body */
     size_t max_vertices;        /* model mesh vertices */
     size_t max_cage_vertices;
@@ -153,6 +157,9 @@ int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_pat
                             const char *id, long long size, const char *ctype,
                             const char *summary);
 long long cbd_store_bytes(cbd_store *s);
+/* PRAGMA synchronous of the store's connection: 2 (FULL) once opened, so
+ * every acknowledged write is on disk; -1 on error. */
+int cbd_store_synchronous(cbd_store *s);
 
 /* table is "meshes" or "cages" (never user input). summary is JSON text.
  * get returns 1 found (fills *summary, *ctype malloc'ed, either may be NULL),
@@ -287,6 +294,8 @@ cbd_pool *cbd_pool_create(int nthreads, const char *engine_pref);
 int cbd_pool_submit(cbd_pool *p, cbd_task_fn fn, void *arg);
 /* Runs every queued task, then joins the threads. */
 void cbd_pool_destroy(cbd_pool *p);
+/* Tasks waiting for a thread and tasks running now (NULL pool: 0, 0). */
+void cbd_pool_load(cbd_pool *p, size_t *queued, size_t *running);
 
 /* --------------------------------------------------------------- jobs.c */
 
@@ -445,10 +454,11 @@ typedef struct cbd_reply {
 
 typedef void (*cbd_handler_fn)(cbd_request *rq, cbd_reply *rp, cbd_engine *eng);
 
-/* OFFLOAD: runs on the request pool. JSON: the body must be
- * application/json (415 otherwise); without it any type is taken except
- * the three an HTML form sends (see http.c). */
-enum { CBD_ROUTE_OFFLOAD = 1, CBD_ROUTE_JSON = 2 };
+/* OFFLOAD: runs on the upload pool (--upload-workers), or with HEAVY on the
+ * deform pool (--request-workers), so uploads never queue behind deforms. JSON: the body must
+ * be application/json (415 otherwise); without it any type is taken except the three an HTML
+ * form sends (see http.c). */
+enum { CBD_ROUTE_OFFLOAD = 1, CBD_ROUTE_JSON = 2, CBD_ROUTE_HEAVY = 4 };
 typedef struct cbd_route {
     const char *method;
     const char *pattern; /* "/v1/meshes/{id}" */
@@ -518,6 +528,14 @@ cbd_metrics *cbd_server_metrics(cbd_server *s);
 /* The bind engine in use (cbd_engine_status_of its data directory's
  * cl-cache); "cpu" and no fallback before any worker created one. */
 void cbd_server_engine(cbd_server *s, cbd_engine_status *out);
+/* The request pools' load and the connections cut at --request-timeout. */
+typedef struct cbd_transport_info {
+    size_t deform_queued, deform_running, upload_queued, upload_running;
+    unsigned long long request_timeouts;
+    size_t connections; /* open now */
+    int tls;
+} cbd_transport_info;
+void cbd_server_transport(cbd_server *s, cbd_transport_info *out);
 /* The Prometheus text of /metrics (malloc'ed; NULL when out of memory). */
 char *cbd_server_metrics_text(cbd_server *s);
 const char *cbd_server_openapi(cbd_server *s); /* NULL when not found */

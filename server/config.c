@@ -22,6 +22,8 @@ void cbd_config_defaults(cbd_config *c)
     c->max_connections = 4096;
     c->max_connections_per_ip = 256;
     c->idle_timeout = 30;
+    c->request_timeout = 60;
+    c->upload_workers = 2;
     c->max_body = (size_t)256 << 20;
     c->max_vertices = 5000000;
     c->max_cage_vertices = 20000;
@@ -96,6 +98,15 @@ int cbd_config_set(cbd_config *c, const char *key, const char *value, char *msg,
         c->port = port;
         return 0;
     }
+    if (strcmp(key, "tls-cert") == 0 || strcmp(key, "tls-key") == 0) {
+        char *dst = key[4] == 'c' ? c->tls_cert : c->tls_key;
+        if (strlen(value) >= sizeof c->tls_cert || !value[0]) {
+            snprintf(msg, cap, "--%s: expected a file name, got '%s'", key, value);
+            return -1;
+        }
+        snprintf(dst, sizeof c->tls_cert, "%s", value);
+        return 0;
+    }
     if (strcmp(key, "data-dir") == 0 || strcmp(key, "openapi") == 0 ||
         strcmp(key, "engine") == 0) {
         char *dst = key[0] == 'd' ? c->data_dir : key[0] == 'o' ? c->openapi : c->engine;
@@ -125,6 +136,8 @@ int cbd_config_set(cbd_config *c, const char *key, const char *value, char *msg,
         {"max-connections", &c->max_connections, 1, 1000000},
         {"max-connections-per-ip", &c->max_connections_per_ip, 1, 1000000},
         {"idle-timeout", &c->idle_timeout, 1, 86400},
+        {"request-timeout", &c->request_timeout, 1, 86400},
+        {"upload-workers", &c->upload_workers, 1, 256},
     };
     for (size_t i = 0; i < sizeof ints / sizeof ints[0]; i++)
         if (strcmp(key, ints[i].name) == 0) {
@@ -240,7 +253,9 @@ void cbd_config_usage(FILE *f)
         "                            \"listening on http://HOST:PORT\" to stdout)\n"
         "  --data-dir DIR            blobs and SQLite database (default ./cagebind-data)\n"
         "  --workers N               bind job worker threads (default: CPU count)\n"
-        "  --request-workers N       threads for upload parsing and deform (default 2)\n"
+        "  --request-workers N       threads for deform requests (default 2)\n"
+        "  --upload-workers N        threads for upload parsing and geometry, apart from\n"
+        "                            deforms, so uploads never wait behind them (default 2)\n"
         "  --http-threads N          libmicrohttpd thread pool size (default 4)\n"
         "  --max-connections N       open connections of all clients together; more are\n"
         "                            closed at once (default 4096; needs as many file\n"
@@ -248,6 +263,12 @@ void cbd_config_usage(FILE *f)
         "  --max-connections-per-ip N  open connections of one client address\n"
         "                            (default 256)\n"
         "  --idle-timeout SECONDS    a connection silent this long is closed (default 30)\n"
+        "  --request-timeout SECONDS  a request whose header and body have not all\n"
+        "                            arrived this long after it began is cut, however\n"
+        "                            steadily it trickles in (default 60)\n"
+        "  --tls-cert FILE           serve HTTPS with this PEM certificate (chain);\n"
+        "                            needs --tls-key\n"
+        "  --tls-key FILE            the PEM private key of --tls-cert\n"
         "  --max-body BYTES          largest request body, suffix k/M/G (default 256M) -> 413\n"
         "  --max-vertices N          largest model mesh, vertices (default 5000000) -> 422\n"
         "  --max-cage-vertices N     largest cage, vertices (default 20000) -> 422\n"

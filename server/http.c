@@ -16,7 +16,10 @@
 #include <limits.h>
 #include <microhttpd.h>
 #include <netinet/in.h>
+#include <openssl/err.h>
 #include <openssl/evp.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 #include <stdarg.h>
 #include <stdatomic.h>
 #include <stdlib.h>
@@ -24,16 +27,40 @@
 #include <strings.h>
 #include <sys/random.h>
 #include <sys/resource.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
 #include <zstd.h>
 
+/* One open connection, for its request deadline (--request-timeout):
+ * libmicrohttpd's own timeout is idle-based, so a client trickling a byte
+ * now and then would hold a connection for ever. Registered when the
+ * connection opens (MHD_OPTION_NOTIFY_CONNECTION), armed while a request is
+ * coming in, disarmed from its last byte to the end of its answer, and cut
+ * (shutdown of its socket, which the daemon then closes) by the sweeper. */
+typedef struct conn_track {
+    struct conn_track *prev, *next;
+    int fd;
+    double deadline; /* cbd_mono() time; 0 while a request is being answered */
+    int cut;
+    char client[64];
+} conn_track;
+
 struct cbd_server {
     cbd_config cfg;
     cbd_store *store;
     cbd_jobs *jobs;
-    cbd_pool *pool;
+    cbd_pool *pool;        /* deforms (--request-workers) */
+    cbd_pool *upload_pool; /* uploads and geometry (--upload-workers) */
+    char *tls_cert_pem, *tls_key_pem;
+    pthread_mutex_t conn_mu; /* guards conns and their deadlines */
+    pthread_cond_t sweep_cv;
+    conn_track *conns;
+    size_t nconns;
+    int sweep_stop, sweeper_started;
+    pthread_t sweeper;
+    atomic_ullong request_timeouts;
     cbd_wcache *wcache;
     struct MHD_Daemon *mhd;
     int port;
@@ -71,6 +98,7 @@ typedef struct conn_state {
     int bad_stream;
     char bad_msg[160];
     int phase; /* 0 collecting, 1 offloaded, 2 reply ready, 3 queued */
+    conn_track *track;
 } conn_state;
 
 cbd_store *cbd_server_store(cbd_server *s)
@@ -102,6 +130,17 @@ void cbd_server_engine(cbd_server *s, cbd_engine_status *out)
 const cbd_config *cbd_server_config(cbd_server *s)
 {
     return &s->cfg;
+}
+void cbd_server_transport(cbd_server *s, cbd_transport_info *out)
+{
+    memset(out, 0, sizeof *out);
+    cbd_pool_load(s->pool, &out->deform_queued, &out->deform_running);
+    cbd_pool_load(s->upload_pool, &out->upload_queued, &out->upload_running);
+    out->request_timeouts = atomic_load(&s->request_timeouts);
+    pthread_mutex_lock(&s->conn_mu);
+    out->connections = s->nconns;
+    pthread_mutex_unlock(&s->conn_mu);
+    out->tls = s->tls_cert_pem != NULL;
 }
 int cbd_server_port(const cbd_server *s)
 {
@@ -511,6 +550,95 @@ static void client_address(struct MHD_Connection *c, char *out, size_t cap)
                   (socklen_t)cap);
 }
 
+/* ------------------------------------------------------ request deadlines */
+
+static void track_arm(cbd_server *srv, conn_track *t, int on)
+{
+    if (!t) return;
+    pthread_mutex_lock(&srv->conn_mu);
+    t->deadline = on ? cbd_mono() + srv->cfg.request_timeout : 0;
+    pthread_mutex_unlock(&srv->conn_mu);
+}
+
+/* 1 when the request of t is past its deadline (counted once). */
+static int track_expired(cbd_server *srv, conn_track *t)
+{
+    if (!t) return 0;
+    pthread_mutex_lock(&srv->conn_mu);
+    int late = t->deadline > 0 && cbd_mono() > t->deadline;
+    int first = late && !t->cut;
+    if (late) t->cut = 1;
+    pthread_mutex_unlock(&srv->conn_mu);
+    if (first) atomic_fetch_add(&srv->request_timeouts, 1);
+    return late;
+}
+
+static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_context,
+                          enum MHD_ConnectionNotificationCode code)
+{
+    cbd_server *srv = cls;
+    if (code == MHD_CONNECTION_NOTIFY_STARTED) {
+        conn_track *t = calloc(1, sizeof *t);
+        const union MHD_ConnectionInfo *ci = MHD_get_connection_info(
+            conn, MHD_CONNECTION_INFO_CONNECTION_FD);
+        *socket_context = t;
+        if (!t) return; /* no deadline for this one; the idle timeout still holds */
+        t->fd = ci ? ci->connect_fd : -1;
+        client_address(conn, t->client, sizeof t->client);
+        pthread_mutex_lock(&srv->conn_mu);
+        t->deadline = cbd_mono() + srv->cfg.request_timeout;
+        t->next = srv->conns;
+        if (srv->conns) srv->conns->prev = t;
+        srv->conns = t;
+        srv->nconns++;
+        pthread_mutex_unlock(&srv->conn_mu);
+        return;
+    }
+    /* Closed: notified before libmicrohttpd closes the socket, so the
+     * sweeper, which holds the lock while it shuts one down, never touches
+     * a descriptor that was closed and reused. */
+    conn_track *t = *socket_context;
+    if (!t) return;
+    pthread_mutex_lock(&srv->conn_mu);
+    if (t->prev) t->prev->next = t->next;
+    if (t->next) t->next->prev = t->prev;
+    if (srv->conns == t) srv->conns = t->next;
+    srv->nconns--;
+    pthread_mutex_unlock(&srv->conn_mu);
+    free(t);
+    *socket_context = NULL;
+}
+
+/* Cuts the connections whose request is late: in its header (no request
+ * callback has run yet) or trickling its body between two chunks. */
+static void *sweeper_main(void *arg)
+{
+    cbd_server *srv = arg;
+    double period = srv->cfg.request_timeout < 4 ? 0.25 : 1.0;
+    pthread_mutex_lock(&srv->conn_mu);
+    while (!srv->sweep_stop) {
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        long ns = ts.tv_nsec + (long)(period * 1e9);
+        ts.tv_sec += ns / 1000000000L;
+        ts.tv_nsec = ns % 1000000000L;
+        pthread_cond_timedwait(&srv->sweep_cv, &srv->conn_mu, &ts);
+        double now = cbd_mono();
+        for (conn_track *t = srv->conns; t && !srv->sweep_stop; t = t->next) {
+            if (t->cut || t->deadline <= 0 || now <= t->deadline || t->fd < 0) continue;
+            t->cut = 1;
+            shutdown(t->fd, SHUT_RDWR);
+            atomic_fetch_add(&srv->request_timeouts, 1);
+            cbd_log(CBD_LOG_WARN,
+                    "msg=\"request not received in time; connection closed\" client=%s "
+                    "request_timeout_s=%d",
+                    t->client, srv->cfg.request_timeout);
+        }
+    }
+    pthread_mutex_unlock(&srv->conn_mu);
+    return NULL;
+}
+
 static char *header_dup(struct MHD_Connection *c, const char *name)
 {
     const char *v = MHD_lookup_connection_value(c, MHD_HEADER_KIND, name);
@@ -793,6 +921,49 @@ static enum MHD_Result early_problem(conn_state *st)
     return MHD_YES;
 }
 
+typedef struct framing {
+    int ncl, differ, te;
+    char first[32];
+} framing;
+
+static enum MHD_Result count_framing(void *cls, enum MHD_ValueKind kind, const char *key,
+                                     const char *value)
+{
+    framing *f = cls;
+    (void)kind;
+    if (strcasecmp(key, MHD_HTTP_HEADER_TRANSFER_ENCODING) == 0) f->te = 1;
+    if (strcasecmp(key, MHD_HTTP_HEADER_CONTENT_LENGTH) != 0) return MHD_YES;
+    if (f->ncl++ == 0)
+        snprintf(f->first, sizeof f->first, "%s", value ? value : "");
+    else if (strcmp(f->first, value ? value : ""))
+        f->differ = 1;
+    return MHD_YES;
+}
+
+/* Where a body ends must be beyond doubt (RFC 9112 6.3): two different
+ * Content-Length fields, or one with Transfer-Encoding, are what request
+ * smuggling through a proxy that reads them otherwise is made of. 0 when
+ * the framing is plain, else -1 with the 400 in st->rp. */
+static int framing_refused(conn_state *st)
+{
+    framing f;
+    memset(&f, 0, sizeof f);
+    MHD_get_connection_values(st->conn, MHD_HEADER_KIND, count_framing, &f);
+    if (!f.differ && !(f.te && f.ncl)) return 0;
+    if (f.differ)
+        cbd_reply_problem(&st->rp, &st->rq, 400, "bad-framing",
+                          "the request has %d Content-Length fields with different values; "
+                          "send one",
+                          f.ncl);
+    else
+        cbd_reply_problem(&st->rp, &st->rq, 400, "bad-framing",
+                          "the request has both Content-Length and Transfer-Encoding; send "
+                          "one of them");
+    /* The body's end is unknown: nothing more is read on this connection. */
+    cbd_reply_header(&st->rp, MHD_HTTP_HEADER_CONNECTION, "close");
+    return -1;
+}
+
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const char *url,
                                   const char *method, const char *version,
                                   const char *upload_data, size_t *upload_size, void **con_cls)
@@ -814,6 +985,9 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
         snprintf(st->rq.method, sizeof st->rq.method, "%s", method);
         st->rq.path = strdup(url);
         st->route_index = srv->nroutes; /* unmatched until found */
+        const union MHD_ConnectionInfo *sc = MHD_get_connection_info(
+            conn, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+        st->track = sc ? sc->socket_context : NULL;
         *con_cls = st;
         if (!st->rq.path) return MHD_NO;
         MHD_get_connection_values(conn, MHD_GET_ARGUMENT_KIND, copy_arg, &st->rq);
@@ -824,6 +998,10 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
         st->rq.if_range = header_dup(conn, MHD_HTTP_HEADER_IF_RANGE);
         st->rq.if_modified_since = header_dup(conn, MHD_HTTP_HEADER_IF_MODIFIED_SINCE);
 
+        if (framing_refused(st)) {
+            st->phase = 2;
+            return queue_reply(st);
+        }
         char allow[128], scratch[2048];
         if (strlen(url) >= sizeof scratch) {
             cbd_reply_problem(&st->rp, &st->rq, 414, "uri-too-long",
@@ -923,6 +1101,15 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
     if (*upload_size) {
         size_t n = *upload_size;
         *upload_size = 0;
+        /* A body trickling in past --request-timeout is cut here, at its
+         * next chunk; a silent one by the sweeper. */
+        if (track_expired(srv, st->track)) {
+            cbd_log(CBD_LOG_WARN,
+                    "msg=\"request body not received in time; connection closed\" req=%s "
+                    "client=%s received=%llu request_timeout_s=%d",
+                    st->rq.id, st->rq.client, st->raw_size + n, srv->cfg.request_timeout);
+            return MHD_NO;
+        }
         if (st->phase != 0 || !st->has_body || st->too_large || st->write_failed)
             return MHD_YES; /* dropped: an answer is already decided */
         st->raw_size += n;
@@ -940,6 +1127,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
 
     /* The last call: the body is complete. */
     if (st->phase == 3) return MHD_YES;
+    track_arm(srv, st->track, 0); /* answering: no deadline until it is sent */
     if (st->phase == 2) return queue_reply(st);
     if (st->phase == 1) return MHD_YES; /* spurious call while suspended */
     finish_body(st);
@@ -970,8 +1158,9 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
         st->phase = 1;
         MHD_suspend_connection(conn);
         pthread_mutex_lock(&srv->pool_mu);
-        int rc = srv->stopping || !srv->pool ? -1
-                                             : cbd_pool_submit(srv->pool, run_offloaded, st);
+        /* Deforms have their own pool: an upload never queues behind them. */
+        cbd_pool *pool = st->route->flags & CBD_ROUTE_HEAVY ? srv->pool : srv->upload_pool;
+        int rc = srv->stopping || !pool ? -1 : cbd_pool_submit(pool, run_offloaded, st);
         pthread_mutex_unlock(&srv->pool_mu);
         if (rc) {
             cbd_reply_problem(&st->rp, &st->rq, 503, "stopping", "the server is shutting down");
@@ -993,6 +1182,7 @@ static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
     if (!st) return;
     int status = st->phase == 3 ? st->rp.status : 0;
     cbd_metrics_request(srv->metrics, st->route_index, status, cbd_mono() - st->t0);
+    track_arm(srv, st->track, 1); /* the next request on this connection */
     int level = status >= 500 || status == 0 ? CBD_LOG_WARN : CBD_LOG_INFO;
     if (cbd_log_enabled(level)) {
         /* Client bytes are quoted and escaped: a decoded %0A cannot forge
@@ -1076,6 +1266,96 @@ static unsigned long long raise_fd_limit(void)
     return rl.rlim_cur == RLIM_INFINITY ? ULLONG_MAX : (unsigned long long)rl.rlim_cur;
 }
 
+/* A whole PEM file (NUL-terminated, malloc'ed) into *out; 0, or -1 with
+ * the reason in msg. */
+static int read_pem(const char *flag, const char *path, char **out, char *msg, size_t cap)
+{
+    *out = NULL;
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        snprintf(msg, cap, "%s %s: %s", flag, path, strerror(errno));
+        return -1;
+    }
+    size_t n = 0, sz = 0;
+    char *buf = NULL;
+    for (;;) {
+        if (n + 4097 > sz) {
+            if (sz >= (1u << 20)) { /* a certificate chain is kilobytes */
+                snprintf(msg, cap, "%s %s: larger than 1 MiB, not a PEM file", flag, path);
+                goto fail;
+            }
+            sz = sz ? 2 * sz : 8192;
+            char *nb = realloc(buf, sz);
+            if (!nb) {
+                snprintf(msg, cap, "%s %s: out of memory", flag, path);
+                goto fail;
+            }
+            buf = nb;
+        }
+        size_t k = fread(buf + n, 1, sz - n - 1, f);
+        n += k;
+        if (k == 0) break;
+    }
+    if (ferror(f)) {
+        snprintf(msg, cap, "%s %s: %s", flag, path, strerror(errno));
+        goto fail;
+    }
+    fclose(f);
+    buf[n] = 0;
+    *out = buf;
+    return 0;
+fail:
+    fclose(f);
+    free(buf);
+    return -1;
+}
+
+/* Loads --tls-cert and --tls-key and checks them before libmicrohttpd
+ * sees them, whose own failure says only that the daemon did not start:
+ * a PEM certificate, a PEM private key, and the key of that certificate. */
+static int load_tls(cbd_server *s, char *msg, size_t cap)
+{
+    const cbd_config *c = &s->cfg;
+    if (!c->tls_cert[0] && !c->tls_key[0]) return 0;
+    if (!c->tls_cert[0] || !c->tls_key[0]) {
+        snprintf(msg, cap, "%s needs %s as well", c->tls_cert[0] ? "--tls-cert" : "--tls-key",
+                 c->tls_cert[0] ? "--tls-key" : "--tls-cert");
+        return -1;
+    }
+    if (MHD_is_feature_supported(MHD_FEATURE_TLS) != MHD_YES) {
+        snprintf(msg, cap, "--tls-cert: this libmicrohttpd was built without TLS (GnuTLS)");
+        return -1;
+    }
+    if (read_pem("--tls-cert", c->tls_cert, &s->tls_cert_pem, msg, cap) ||
+        read_pem("--tls-key", c->tls_key, &s->tls_key_pem, msg, cap))
+        return -1;
+    int rc = -1;
+    BIO *bc = BIO_new_mem_buf(s->tls_cert_pem, -1), *bk = BIO_new_mem_buf(s->tls_key_pem, -1);
+    X509 *x = bc ? PEM_read_bio_X509(bc, NULL, NULL, NULL) : NULL;
+    EVP_PKEY *k = bk ? PEM_read_bio_PrivateKey(bk, NULL, NULL, (void *)"") : NULL;
+    unsigned long e = ERR_peek_last_error();
+    char why[256];
+    ERR_error_string_n(e, why, sizeof why);
+    if (!x)
+        snprintf(msg, cap, "--tls-cert %s: no PEM certificate in it (%s)", c->tls_cert, why);
+    else if (!k)
+        snprintf(msg, cap,
+                 "--tls-key %s: no unencrypted PEM private key in it (%s); a key with a "
+                 "passphrase is not read",
+                 c->tls_key, why);
+    else if (X509_check_private_key(x, k) != 1)
+        snprintf(msg, cap, "--tls-key %s is not the private key of the certificate in %s",
+                 c->tls_key, c->tls_cert);
+    else
+        rc = 0;
+    ERR_clear_error();
+    X509_free(x);
+    EVP_PKEY_free(k);
+    BIO_free(bc);
+    BIO_free(bk);
+    return rc;
+}
+
 /* 64 random bits (getrandom; the clock and pid when it fails). */
 static unsigned long long random_u64(void)
 {
@@ -1099,6 +1379,9 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     cbd_log_set_level(cfg->log_level);
     s->rid_prefix = random_u64();
     pthread_mutex_init(&s->pool_mu, NULL);
+    pthread_mutex_init(&s->conn_mu, NULL);
+    pthread_cond_init(&s->sweep_cv, NULL);
+    if (load_tls(s, msg, cap)) goto fail;
     cbd_routes(&s->nroutes);
     s->metrics = cbd_metrics_create(s->nroutes);
     if (!s->metrics) {
@@ -1110,8 +1393,9 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     s->jobs = cbd_jobs_start(s->store, cfg->workers, cfg->engine, &lim, cbd_metrics_job_event,
                              s->metrics);
     s->pool = cbd_pool_create(cfg->request_workers, cfg->engine);
+    s->upload_pool = cbd_pool_create(cfg->upload_workers, cfg->engine);
     s->wcache = cbd_wcache_create(cfg->weights_cache);
-    if (!s->jobs || !s->pool || !s->wcache) {
+    if (!s->jobs || !s->pool || !s->upload_pool || !s->wcache) {
         snprintf(msg, cap, "cannot start worker threads");
         goto fail;
     }
@@ -1152,14 +1436,27 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
                 "ones are refused\" max_connections=%d",
                 cfg->max_connections);
     if (cbd_log_enabled(CBD_LOG_DEBUG)) flags |= MHD_USE_ERROR_LOG;
-    s->mhd = MHD_start_daemon(flags, 0, NULL, NULL, on_request, s, MHD_OPTION_THREAD_POOL_SIZE,
-                              (unsigned)cfg->http_threads, MHD_OPTION_SOCK_ADDR,
-                              v6 ? (struct sockaddr *)&sa6 : (struct sockaddr *)&sa,
-                              MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
-                              MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->idle_timeout,
-                              MHD_OPTION_CONNECTION_LIMIT, (unsigned)cfg->max_connections,
-                              MHD_OPTION_PER_IP_CONNECTION_LIMIT,
-                              (unsigned)cfg->max_connections_per_ip, MHD_OPTION_END);
+    struct MHD_OptionItem tls_ops[3] = {{MHD_OPTION_END, 0, NULL}};
+    if (s->tls_cert_pem) {
+        flags |= MHD_USE_TLS;
+        tls_ops[0] = (struct MHD_OptionItem){MHD_OPTION_HTTPS_MEM_CERT, 0, s->tls_cert_pem};
+        tls_ops[1] = (struct MHD_OptionItem){MHD_OPTION_HTTPS_MEM_KEY, 0, s->tls_key_pem};
+        tls_ops[2] = (struct MHD_OptionItem){MHD_OPTION_END, 0, NULL};
+    }
+    if (pthread_create(&s->sweeper, NULL, sweeper_main, s)) {
+        snprintf(msg, cap, "cannot start the request-timeout thread");
+        goto fail;
+    }
+    s->sweeper_started = 1;
+    s->mhd = MHD_start_daemon(
+        flags, 0, NULL, NULL, on_request, s, MHD_OPTION_ARRAY, tls_ops,
+        MHD_OPTION_NOTIFY_CONNECTION, on_connection, s, MHD_OPTION_THREAD_POOL_SIZE,
+        (unsigned)cfg->http_threads, MHD_OPTION_SOCK_ADDR,
+        v6 ? (struct sockaddr *)&sa6 : (struct sockaddr *)&sa, MHD_OPTION_NOTIFY_COMPLETED,
+        on_completed, s, MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->idle_timeout,
+        MHD_OPTION_CONNECTION_LIMIT, (unsigned)cfg->max_connections,
+        MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)cfg->max_connections_per_ip,
+        MHD_OPTION_END);
     if (!s->mhd) {
         snprintf(msg, cap, "cannot listen on %s%s%s:%d: %s", v6 ? "[" : "", cfg->listen_host,
                  v6 ? "]" : "", cfg->port, strerror(errno));
@@ -1168,12 +1465,14 @@ int cbd_server_start(const cbd_config *cfg, cbd_server **out, char *msg, size_t 
     const union MHD_DaemonInfo *info = MHD_get_daemon_info(s->mhd, MHD_DAEMON_INFO_BIND_PORT);
     s->port = info && info->port ? info->port : cfg->port;
     cbd_log(CBD_LOG_INFO,
-            "msg=\"listening\" addr=%s%s%s:%d data_dir=%s workers=%d engine=%s "
-            "max_connections=%d max_connections_per_ip=%d idle_timeout_s=%d fd_limit=%llu "
-            "epoll=%d",
-            v6 ? "[" : "", cfg->listen_host, v6 ? "]" : "", s->port, cfg->data_dir,
-            cfg->workers, cfg->engine, cfg->max_connections, cfg->max_connections_per_ip,
-            cfg->idle_timeout, fd_limit, (flags & MHD_USE_EPOLL) != 0);
+            "msg=\"listening\" addr=%s%s%s:%d scheme=%s data_dir=%s workers=%d engine=%s "
+            "max_connections=%d max_connections_per_ip=%d idle_timeout_s=%d "
+            "request_timeout_s=%d fd_limit=%llu epoll=%d sqlite_synchronous=%d",
+            v6 ? "[" : "", cfg->listen_host, v6 ? "]" : "", s->port,
+            s->tls_cert_pem ? "https" : "http", cfg->data_dir, cfg->workers, cfg->engine,
+            cfg->max_connections, cfg->max_connections_per_ip, cfg->idle_timeout,
+            cfg->request_timeout, fd_limit, (flags & MHD_USE_EPOLL) != 0,
+            cbd_store_synchronous(s->store));
     *out = s;
     return 0;
 fail:
@@ -1195,13 +1494,25 @@ void cbd_server_stop(cbd_server *s)
     s->stopping = 1;
     pthread_mutex_unlock(&s->pool_mu);
     cbd_pool_destroy(s->pool);
-    s->pool = NULL;
+    cbd_pool_destroy(s->upload_pool);
+    s->pool = s->upload_pool = NULL;
     if (s->mhd) MHD_stop_daemon(s->mhd);
+    if (s->sweeper_started) {
+        pthread_mutex_lock(&s->conn_mu);
+        s->sweep_stop = 1;
+        pthread_cond_signal(&s->sweep_cv);
+        pthread_mutex_unlock(&s->conn_mu);
+        pthread_join(s->sweeper, NULL);
+    }
     cbd_jobs_stop(s->jobs);
     cbd_wcache_free(s->wcache); /* after the pool: no deform holds an entry */
     cbd_store_close(s->store);
     free(s->openapi);
     cbd_metrics_free(s->metrics); /* after the jobs: no worker reports */
     pthread_mutex_destroy(&s->pool_mu);
+    pthread_mutex_destroy(&s->conn_mu);
+    pthread_cond_destroy(&s->sweep_cv);
+    free(s->tls_cert_pem);
+    free(s->tls_key_pem);
     free(s);
 }

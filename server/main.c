@@ -41,8 +41,8 @@ int main(int argc, char **argv)
     }
     if (!cfg.quiet) {
         int v6 = strchr(cfg.listen_host, ':') != NULL;
-        printf("listening on http://%s%s%s:%d\n", v6 ? "[" : "", cfg.listen_host, v6 ? "]" : "",
-               cbd_server_port(srv));
+        printf("listening on %s://%s%s%s:%d\n", cfg.tls_cert[0] ? "https" : "http",
+               v6 ? "[" : "", cfg.listen_host, v6 ? "]" : "", cbd_server_port(srv));
         fflush(stdout);
     }
     int sig = 0;

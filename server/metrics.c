@@ -372,6 +372,25 @@ char *cbd_server_metrics_text(cbd_server *s)
         "# TYPE cagebind_weights_cache_evictions_total counter\n"
         "cagebind_weights_cache_evictions_total %llu\n",
         wi.bytes, wi.entries, wi.hits, wi.misses, wi.evictions);
+    cbd_transport_info ti;
+    cbd_server_transport(s, &ti);
+    sb_printf(&b,
+              "# HELP cagebind_pool_tasks Offloaded requests by pool (deform, upload) and "
+              "state.\n"
+              "# TYPE cagebind_pool_tasks gauge\n"
+              "cagebind_pool_tasks{pool=\"deform\",state=\"queued\"} %zu\n"
+              "cagebind_pool_tasks{pool=\"deform\",state=\"running\"} %zu\n"
+              "cagebind_pool_tasks{pool=\"upload\",state=\"queued\"} %zu\n"
+              "cagebind_pool_tasks{pool=\"upload\",state=\"running\"} %zu\n"
+              "# HELP cagebind_request_timeouts_total Connections cut because their request "
+              "had not arrived within --request-timeout.\n"
+              "# TYPE cagebind_request_timeouts_total counter\n"
+              "cagebind_request_timeouts_total %llu\n"
+              "# HELP cagebind_connections_open Client connections open now.\n"
+              "# TYPE cagebind_connections_open gauge\n"
+              "cagebind_connections_open %zu\n",
+              ti.deform_queued, ti.deform_running, ti.upload_queued, ti.upload_running,
+              ti.request_timeouts, ti.connections);
     sb_printf(&b,
               "# HELP cagebind_ready 1 once the workers are warmed up.\n"
               "# TYPE cagebind_ready gauge\ncagebind_ready %d\n"

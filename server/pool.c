@@ -16,6 +16,7 @@ struct cbd_pool {
     pthread_cond_t cv;
     task *head, *tail;
     int stopping;
+    size_t queued, running;
     int nthreads;
     pthread_t *threads;
     char engine[16];
@@ -32,11 +33,16 @@ static void *pool_main(void *arg)
         if (t) {
             p->head = t->next;
             if (!p->head) p->tail = NULL;
+            p->queued--;
+            p->running++;
         }
         pthread_mutex_unlock(&p->mu);
         if (!t) break; /* stopping and drained */
         t->fn(t->arg, eng);
         free(t);
+        pthread_mutex_lock(&p->mu);
+        p->running--;
+        pthread_mutex_unlock(&p->mu);
     }
     cbd_engine_free(eng);
     return NULL;
@@ -83,6 +89,7 @@ int cbd_pool_submit(cbd_pool *p, cbd_task_fn fn, void *arg)
         else
             p->head = t;
         p->tail = t;
+        p->queued++;
         pthread_cond_signal(&p->cv);
     }
     pthread_mutex_unlock(&p->mu);
@@ -101,4 +108,14 @@ void cbd_pool_destroy(cbd_pool *p)
     pthread_cond_destroy(&p->cv);
     pthread_mutex_destroy(&p->mu);
     free(p);
+}
+
+void cbd_pool_load(cbd_pool *p, size_t *queued, size_t *running)
+{
+    *queued = *running = 0;
+    if (!p) return;
+    pthread_mutex_lock(&p->mu);
+    *queued = p->queued;
+    *running = p->running;
+    pthread_mutex_unlock(&p->mu);
 }

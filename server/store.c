@@ -305,7 +305,10 @@ int cbd_store_open(const char *dir, cbd_store **out, char *msg, size_t cap)
     /* A newer store is refused before anything, the journal mode included,
      * is written to it. */
     if (newer_than_known(s->db, path, msg, cap)) goto fail;
-    if (sqlite3_exec(s->db, "PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL;", NULL, NULL,
+    /* In WAL mode NORMAL syncs only at checkpoints: a power loss may undo
+     * the last commits, writes already answered 201 or 202. FULL syncs the
+     * log at every commit (https://sqlite.org/pragma.html#pragma_synchronous). */
+    if (sqlite3_exec(s->db, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;", NULL, NULL,
                      &emsg) != SQLITE_OK) {
         snprintf(msg, cap, "%s: journal: %s", path, emsg ? emsg : "?");
         sqlite3_free(emsg);
@@ -489,6 +492,17 @@ int cbd_store_commit_object(cbd_store *s, const char *table, const char *tmp_pat
     unlock(s);
     if (rc == 0) fsync_blob_dir(s);
     return rc;
+}
+
+int cbd_store_synchronous(cbd_store *s)
+{
+    int v = -1;
+    lock(s);
+    sqlite3_stmt *st = prep(s, "PRAGMA synchronous");
+    if (st && sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int(st, 0);
+    sqlite3_finalize(st);
+    unlock(s);
+    return v;
 }
 
 long long cbd_store_bytes(cbd_store *s)

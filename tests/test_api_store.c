@@ -276,6 +276,27 @@ static void a_binding_stored_while_its_weights_twin_is_deleted_keeps_its_blob(vo
     rm_rf(dir);
 }
 
+static void the_store_syncs_every_commit_to_disk(void **state)
+{
+    (void)state;
+    char dir[] = "/tmp/cagebind-sync-XXXXXX";
+    assert_non_null(mkdtemp(dir));
+    cbd_store *store = NULL;
+    char msg[512];
+    assert_int_equal(cbd_store_open(dir, &store, msg, sizeof msg), 0);
+    /* FULL (2): WAL with NORMAL (1) may lose acknowledged commits on power
+     * loss. The setting is per connection: this is the daemon's own. */
+    assert_int_equal(cbd_store_synchronous(store), 2);
+    cbd_store_close(store);
+    /* A daemon's store, reopened as a restart does, the same. */
+    server_ctx s;
+    server_init(&s, "cpu", 1);
+    server_up(&s);
+    assert_int_equal(cbd_store_synchronous(cbd_server_store(s.srv)), 2);
+    server_down(&s, 1);
+    rm_rf(dir);
+}
+
 int main(void)
 {
     api_init();
@@ -284,6 +305,7 @@ int main(void)
         cmocka_unit_test(a_job_that_cannot_read_its_mesh_fails_with_a_problem),
         cmocka_unit_test(an_upload_racing_a_delete_never_leaves_a_row_without_its_blob),
         cmocka_unit_test(a_binding_stored_while_its_weights_twin_is_deleted_keeps_its_blob),
+        cmocka_unit_test(the_store_syncs_every_commit_to_disk),
     };
     int failed = cmocka_run_group_tests_name("api_store", tests, NULL, NULL);
     api_done();
