@@ -9,10 +9,12 @@
  * Exit status: 0 success, 2 bad input or usage, 1 internal failure. */
 #include "cli.h"
 
+#include <errno.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 /* One entry per command: its usage block (bind's comes from the method
  * registry). */
@@ -77,6 +79,8 @@ static const char usage_tail[] =
     "\n"
     "remote mode: --server URL, or the environment variable CAGEBIND_SERVER=URL,\n"
     "runs bind, deform, check, devices, jobs and cancel on a cagebindd server.\n"
+    "An https:// server's certificate is checked against the system's CAs, or\n"
+    "with --cacert FILE (or CAGEBIND_CACERT=FILE) against the PEM bundle FILE.\n"
     "formats: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary) in; OBJ, OFF, PLY out;\n"
     "weights are NumPy .npy (float32 or float64, shape (points, columns)), or with\n"
     "--sparse a SciPy CSR .npz; either has a JSON sidecar.\n"
@@ -99,7 +103,7 @@ static void command_usage(const cli_command *c, FILE *f)
 
 void cli_usage(FILE *f)
 {
-    fputs("usage: cagebind [--server URL] COMMAND [ARGS]\n"
+    fputs("usage: cagebind [--server URL] [--cacert FILE] COMMAND [ARGS]\n"
           "       cagebind COMMAND --help\n\ncommands:\n",
           f);
     for (size_t i = 0; i < NCOMMANDS; i++) command_usage(&commands[i], f);
@@ -214,6 +218,17 @@ int main(int argc, char **argv)
         if (strncmp(argv[i], "--server=", 9) == 0) {
             server = argv[i] + 9;
             i++;
+            continue;
+        }
+        /* The CA bundle an https:// server's certificate is checked
+         * against; remote.c reads it from the environment, like the token. */
+        if ((strcmp(argv[i], "--cacert") == 0 && i + 1 < argc) ||
+            strncmp(argv[i], "--cacert=", 9) == 0) {
+            const char *f = argv[i][8] == '=' ? argv[i] + 9 : argv[i + 1];
+            i += argv[i][8] == '=' ? 1 : 2;
+            if (access(f, R_OK) != 0)
+                return cli_usage_error("--cacert %s: %s", f, strerror(errno));
+            setenv("CAGEBIND_CACERT", f, 1);
             continue;
         }
         return cli_usage_error("unknown option %s", argv[i]);

@@ -87,6 +87,8 @@ static int request(const char *server, const char *method, const char *path,
     curl_easy_setopt(c, CURLOPT_HEADERFUNCTION, on_header);
     curl_easy_setopt(c, CURLOPT_HEADERDATA, r);
     curl_easy_setopt(c, CURLOPT_CONNECTTIMEOUT, 10L);
+    const char *cacert = getenv("CAGEBIND_CACERT"); /* --cacert (main.c) */
+    if (cacert && cacert[0]) curl_easy_setopt(c, CURLOPT_CAINFO, cacert);
     const char *token = getenv("CAGEBIND_TOKEN");
     char auth[512];
     if (token && token[0]) {
