@@ -5,6 +5,7 @@ import http.client
 import json
 import os
 import socket
+import ssl
 import time
 import urllib.parse
 
@@ -166,9 +167,12 @@ def _id(x):
 class Client:
     """A cagebind server at `url` (e.g. "http://127.0.0.1:8080"); `token`
     is sent as "Authorization: Bearer TOKEN" (for a server behind a proxy
-    that checks it). `timeout`: seconds per network operation."""
+    that checks it). `timeout`: seconds per network operation. `cafile`: a
+    PEM bundle an https:// server's certificate is checked against (a
+    private CA, a self-signed server's own certificate) instead of the
+    system's."""
 
-    def __init__(self, url, token=None, timeout=60.0, retries=3):
+    def __init__(self, url, token=None, timeout=60.0, retries=3, cafile=None):
         u = urllib.parse.urlsplit(url)
         if u.scheme not in ("http", "https") or not u.hostname:
             raise ValueError("cagebind: server URL must be http(s)://HOST[:PORT], got %r" % url)
@@ -178,6 +182,7 @@ class Client:
         self.token = token
         self.timeout = timeout
         self.retries = retries
+        self._tls = ssl.create_default_context(cafile=cafile) if u.scheme == "https" else None
 
     # --- transport -------------------------------------------------------
     def _open(self, method, path, query=None, body=None, headers=None):
@@ -190,8 +195,11 @@ class Client:
         if self.token:
             h["Authorization"] = "Bearer " + self.token
         h.update(headers or {})
-        cls = http.client.HTTPSConnection if self._scheme == "https" else http.client.HTTPConnection
-        conn = cls(self._host, self._port, timeout=self.timeout)
+        if self._tls is not None:
+            conn = http.client.HTTPSConnection(self._host, self._port, timeout=self.timeout,
+                                               context=self._tls)
+        else:
+            conn = http.client.HTTPConnection(self._host, self._port, timeout=self.timeout)
         try:
             conn.request(method, target, body=body, headers=h)
             resp = conn.getresponse()

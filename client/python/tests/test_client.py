@@ -1,6 +1,7 @@
 """The Python client against a real cagebindd (CPU engine)."""
 
 import os
+import ssl
 import subprocess
 import time
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 import cagebind
-from conftest import BUILD, ROOT, CuttingProxy, posed_cage
+from conftest import BUILD, ROOT, CuttingProxy, cube_cage, posed_cage, start_daemon
 
 METHODS = {"mvc": {}, "green": {}, "harmonic": {"resolution": 16}, "imvc": {}}
 CLI_FLAGS = {"harmonic": ["--resolution", "16"]}
@@ -267,6 +268,27 @@ def test_a_token_is_sent_as_a_bearer_authorization(daemon, bindings):
     finally:
         proxy.close()
     assert "Authorization: Bearer s3cret" in proxy.requests[0]
+
+
+def test_an_https_server_is_trusted_through_cafile(tmp_path):
+    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt",
+                    "ec_paramgen_curve:prime256v1", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "2", "-subj", "/CN=localhost", "-addext",
+                    "subjectAltName=IP:127.0.0.1"], check=True, capture_output=True)
+    p, url = start_daemon(tmp_path / "data", "--workers", "1", "--tls-cert", str(cert),
+                          "--tls-key", str(key))
+    try:
+        assert url.startswith("https://127.0.0.1:")
+        c = cagebind.Client(url, cafile=str(cert))
+        v, f = cube_cage()
+        assert c.upload_cage((v, f)).created
+        assert isinstance(c.jobs(), list)
+        with pytest.raises(ssl.SSLCertVerificationError):
+            cagebind.Client(url, retries=0).jobs()
+    finally:
+        p.terminate()
+        p.wait(10)
 
 
 @pytest.mark.skipif(os.environ.get("CAGEBIND_TEST_INSTALLED") != "1",
