@@ -185,8 +185,7 @@ static void requests_trickling_past_the_request_timeout_are_cut(void **state)
     fd = connect_from("127.0.0.1", port, 1);
     assert_true(fd >= 0);
     assert_int_equal(
-        send_str(fd, "POST /v1/cages HTTP/1.1\r\nHost: x\r\nContent-Length: 4000\r\n\r\nv"),
-        0);
+        send_str(fd, "POST /v1/cages HTTP/1.1\r\nHost: x\r\nContent-Length: 4000\r\n\r\nv"), 0);
     cut = 0;
     char got[2048] = "";
     for (int i = 0; i < 300 && !cut; i++) {
@@ -204,10 +203,8 @@ static void requests_trickling_past_the_request_timeout_are_cut(void **state)
     close(fd);
     assert_true(cut);
 
-    /* Both were counted, and a prompt client is served as ever, on one
-     * connection for several requests, some of them after a pause longer
-     * than the deadline (which counts while a request comes in, not
-     * while the previous one is answered). */
+    /* Both were counted, and a prompt client is served as ever, several
+     * requests on one connection (each with a deadline of its own). */
     assert_true(metric("cagebind_request_timeouts_total") >= 2);
     fd = connect_from("127.0.0.1", port, 20);
     assert_true(fd >= 0);
@@ -304,8 +301,7 @@ static void uploads_and_job_listings_never_wait_behind_deforms(void **state)
     char *body = malloc(blen);
     assert_non_null(body);
     memcpy(body, hdr, hl);
-    for (size_t f = 0; f < FRAMES; f++)
-        memcpy(body + hl + f * C * 24, cage.verts, C * 24);
+    for (size_t f = 0; f < FRAMES; f++) memcpy(body + hl + f * C * 24, cage.verts, C * 24);
 
     atomic_int done = 0;
     deform_client d[NDEF];
