@@ -12,6 +12,9 @@
 #   make ui-screenshot    regenerates docs/ui.png, the README's screenshot
 #   make compile_commands.json   the compilation database for clangd / clang-tidy
 #   make bench            build and run the benchmarks (prints tables)
+#   make loadtest         64 connections against a real cagebindd for
+#                         LOADTEST_SECONDS (default 60): req/s, p50/p99 per
+#                         route, errors, RSS; /livez with 2,000 idle connections
 #   make fuzz             build the libFuzzer targets (clang)
 #   make install          the library (.so and .a), header, pkg-config file,
 #                         binaries and man pages under $(DESTDIR)$(PREFIX)
@@ -89,9 +92,11 @@ SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: install uninstall all test check sanitize tsan alloc-fail schemathesis browser ui-screenshot bench fuzz clean print-compile-commands compile_commands.json
+.PHONY: loadtest install uninstall all test check sanitize tsan alloc-fail schemathesis browser ui-screenshot bench fuzz clean print-compile-commands compile_commands.json
 .SECONDARY:
-all: $(LIBA) $(LIBSO) $(LIBSO_LINKS) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN) $(MAN_PAGES)
+LOADTEST := $(BUILD)/bench/load/loadtest
+all: $(LIBA) $(LIBSO) $(LIBSO_LINKS) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN) $(MAN_PAGES) \
+     $(LOADTEST)
 
 $(LIB_OBJ): CFLAGS += $(LIB_CFLAGS)
 # Objects built with other flags (an older tree) are built again.
@@ -284,6 +289,14 @@ print-compile-commands:
 
 bench: all
 	@bash bench/run.sh $(BUILD)
+
+# A load bench, not a test (bench/load/loadtest.c): it starts $(SERVER) on
+# a free loopback port and prints its table; LOADTEST_ENGINE=auto for OpenCL.
+$(LOADTEST): $(BUILD)/bench/load/loadtest.o
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) $< -lcurl -o $@
+loadtest: $(SERVER) $(LOADTEST)
+	@$(LOADTEST) $(BUILD)
 
 FUZZ_SRC := $(wildcard tests/fuzz/*.c)
 FUZZ_BIN := $(FUZZ_SRC:tests/fuzz/%.c=build/fuzz/%)
