@@ -345,8 +345,7 @@ static void *worker_main(void *arg)
             break;
         case ROUTE_DEFORM:
             snprintf(path, sizeof path, "/v1/bindings/%s/deform?format=npy", g_binding);
-            st = request(c, "POST", path, "application/x-npy", g_deform_body, g_deform_len,
-                         &b);
+            st = request(c, "POST", path, "application/x-npy", g_deform_body, g_deform_len, &b);
             break;
         case ROUTE_UPLOAD: {
             int k = atomic_fetch_add(&g_uploads, 1);
@@ -496,10 +495,9 @@ int main(int argc, char **argv)
            "|---|---|---|---|---|---|---|\n");
     for (int r = 0; r < NROUTES; r++) {
         qsort(per[r].v, per[r].n, sizeof(double), cmp_double);
-        printf("| %s | %d | %zu | %.1f | %.2f | %.2f | %zu |\n", route_names[r],
-               route_conns[r], per[r].n,
-               (double)per[r].n / elapsed, 1e3 * pct(&per[r], 0.5), 1e3 * pct(&per[r], 0.99),
-               err[r]);
+        printf("| %s | %d | %zu | %.1f | %.2f | %.2f | %zu |\n", route_names[r], route_conns[r],
+               per[r].n, (double)per[r].n / elapsed, 1e3 * pct(&per[r], 0.5),
+               1e3 * pct(&per[r], 0.99), err[r]);
         total += per[r].n;
         errors += err[r];
     }
