@@ -40,6 +40,7 @@ TEST_PACKAGES=(
   # the Blender add-on's headless test (tests/blender)
   blender
   man-db groff-base   # tests/cli_man.sh renders the man pages
+  openssl   # the TLS tests make a self-signed certificate at test time
 )
 
 # The API fuzzer of tests/schemathesis.sh; its checks and flags change

@@ -9,7 +9,11 @@ here=$(cd "$(dirname "$0")" && pwd)
 . "$here/lib.sh"
 
 if ! command -v openssl >/dev/null; then
-    echo "# skip: no openssl to make a certificate"
+    if [ "${CI:-}" = true ]; then
+        fail "openssl makes a certificate (missing: scripts/deps.sh --test)"
+        exit 1
+    fi
+    echo "# skip: no openssl to make a certificate (scripts/deps.sh --test)"
     exit 0
 fi
 openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes \
