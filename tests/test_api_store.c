@@ -181,6 +181,18 @@ static void race_bind(race_ctx *c, const char *binding)
     if (!c->rc) c->rc = cbd_store_commit_binding(c->store, tmp, 3, &b);
 }
 
+/* A scratch store for the races, on tmpfs when there is one: they commit
+ * thousands of times, and with synchronous=FULL every commit waits for the
+ * disk, which is not what they test. */
+static void race_dir(char *dir, size_t cap)
+{
+    struct stat sb;
+    int shm = stat("/dev/shm", &sb) == 0 && S_ISDIR(sb.st_mode) &&
+              access("/dev/shm", W_OK) == 0;
+    snprintf(dir, cap, "%s/cagebind-race-XXXXXX", shm ? "/dev/shm" : "/tmp");
+    assert_non_null(mkdtemp(dir));
+}
+
 static void *race_main(void *p)
 {
     race_ctx *c = p;
@@ -202,8 +214,8 @@ static void *race_main(void *p)
 static void an_upload_racing_a_delete_never_leaves_a_row_without_its_blob(void **state)
 {
     (void)state;
-    char dir[] = "/tmp/cagebind-race-XXXXXX", msg[256], path[1200];
-    assert_non_null(mkdtemp(dir));
+    char dir[64], msg[256], path[1200];
+    race_dir(dir, sizeof dir);
     cbd_store *store = NULL;
     assert_int_equal(cbd_store_open(dir, &store, msg, sizeof msg), 0);
     const char *id = "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
@@ -241,8 +253,8 @@ static void an_upload_racing_a_delete_never_leaves_a_row_without_its_blob(void *
 static void a_binding_stored_while_its_weights_twin_is_deleted_keeps_its_blob(void **state)
 {
     (void)state;
-    char dir[] = "/tmp/cagebind-race-XXXXXX", msg[256], path[1200];
-    assert_non_null(mkdtemp(dir));
+    char dir[64], msg[256], path[1200];
+    race_dir(dir, sizeof dir);
     cbd_store *store = NULL;
     assert_int_equal(cbd_store_open(dir, &store, msg, sizeof msg), 0);
     const char *id = "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
