@@ -9,10 +9,12 @@
  * Exit status: 0 success, 2 bad input or usage, 1 internal failure. */
 #include "cli.h"
 
+#include <errno.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 /* One entry per command: its usage block (bind's comes from the method
  * registry). */
@@ -81,6 +83,8 @@ static const char usage_tail[] =
     "remote mode: --server URL, or the environment variable CAGEBIND_SERVER=URL,\n"
     "runs bind, deform, check, devices, jobs and cancel on a cagebindd server;\n"
     "--token TOKEN (or CAGEBIND_TOKEN=TOKEN) is sent as Authorization: Bearer.\n"
+    "An https:// server's certificate is checked against the system's CAs, or\n"
+    "with --cacert FILE (or CAGEBIND_CACERT=FILE) against the PEM bundle FILE.\n"
     "formats: OBJ, OFF, PLY (ascii/binary), STL (ascii/binary), glTF 2.0 (.glb, or\n"
     ".gltf with embedded buffers) in; OBJ, OFF, PLY, glTF out (a glTF mesh comes\n"
     "back as its file with only the positions and normals changed);\n"
@@ -105,7 +109,7 @@ static void command_usage(const cli_command *c, FILE *f)
 
 void cli_usage(FILE *f)
 {
-    fputs("usage: cagebind [--server URL] [--token TOKEN] COMMAND [ARGS]\n"
+    fputs("usage: cagebind [--server URL] [--token TOKEN] [--cacert FILE] COMMAND [ARGS]\n"
           "       cagebind COMMAND --help\n\ncommands:\n",
           f);
     for (size_t i = 0; i < NCOMMANDS; i++) command_usage(&commands[i], f);
@@ -229,6 +233,17 @@ int main(int argc, char **argv)
             const char *tok = argv[i][7] == '=' ? argv[i] + 8 : argv[i + 1];
             if (setenv("CAGEBIND_TOKEN", tok, 1)) return cli_usage_error("--token: no memory");
             i += argv[i][7] == '=' ? 1 : 2;
+            continue;
+        }
+        /* The CA bundle an https:// server's certificate is checked
+         * against; remote.c reads it from the environment, like the token. */
+        if ((strcmp(argv[i], "--cacert") == 0 && i + 1 < argc) ||
+            strncmp(argv[i], "--cacert=", 9) == 0) {
+            const char *f = argv[i][8] == '=' ? argv[i] + 9 : argv[i + 1];
+            i += argv[i][8] == '=' ? 1 : 2;
+            if (access(f, R_OK) != 0)
+                return cli_usage_error("--cacert %s: %s", f, strerror(errno));
+            setenv("CAGEBIND_CACERT", f, 1);
             continue;
         }
         return cli_usage_error("unknown option %s", argv[i]);
