@@ -8,6 +8,8 @@
 #   make schemathesis     the API fuzzed from docs/openapi.yaml against a real daemon
 #                         (schemathesis from scripts/deps.sh --test)
 #   make blender-addon    the Blender add-on, build/cagebind-blender.zip (client/blender)
+#   make docker-test      docker/Dockerfile built with podman on a debootstrapped base,
+#                         its daemon smoke-tested under chroot (root; scripts/deps.sh --test)
 #   make compile_commands.json   the compilation database for clangd / clang-tidy
 #   make bench            build and run the benchmarks (prints tables)
 #   make fuzz             build the libFuzzer targets (clang)
@@ -87,7 +89,7 @@ SERVER  := $(if $(SERVER_SRC),$(BUILD)/cagebindd)
 # V=1 shows the full commands.
 Q := $(if $(filter 1,$(V)),,@)
 
-.PHONY: install uninstall all test check sanitize tsan alloc-fail schemathesis bench fuzz clean print-compile-commands compile_commands.json
+.PHONY: install uninstall all test check sanitize tsan alloc-fail schemathesis docker-test bench fuzz clean print-compile-commands compile_commands.json
 .SECONDARY:
 all: $(LIBA) $(LIBSO) $(LIBSO_LINKS) $(CLIENT) $(SERVER) $(TEST_BIN) $(BENCH_BIN) $(MAN_PAGES)
 
@@ -227,6 +229,11 @@ alloc-fail:
 # every check, 0 failures and no 5xx; under a minute on 2 cores.
 schemathesis: $(SERVER)
 	@bash tests/schemathesis.sh $(BUILD)
+
+# The image of docker/Dockerfile, built without a Docker engine and its
+# daemon run under chroot against tests/smoke.sh (scripts/docker-test.sh).
+docker-test:
+	@bash scripts/docker-test.sh
 
 # The Blender add-on with the Python client package inside it
 # (client/blender, client/python): install build/cagebind-blender.zip from
