@@ -23,6 +23,10 @@ FROM ${BASE} AS runtime
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 COPY scripts/deps.sh /tmp/deps.sh
 RUN bash /tmp/deps.sh --runtime && rm -rf /var/lib/apt/lists/* /tmp/deps.sh
+# NVIDIA's Container Toolkit (docker run --gpus, CDI) mounts the driver's
+# OpenCL library but no .icd file naming it; where the library is absent the
+# loader skips this entry and PoCL serves (docs/deploy.md).
+RUN install -d /etc/OpenCL/vendors && echo libnvidia-opencl.so.1 >/etc/OpenCL/vendors/nvidia.icd
 # A fixed uid, so that a volume or a bind mount can be chowned to it on the
 # host; -l: no lastlog entry (a sparse file as large as the uid).
 RUN useradd --system -l --uid 10001 --user-group --home-dir /var/lib/cagebind \

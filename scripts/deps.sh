@@ -29,12 +29,12 @@ PACKAGES=(
 )
 
 # The shared libraries cagebindd and cagebind are linked against (the engine
-# is linked statically), the OpenCL loader with PoCL's CPU device, and curl
-# for the image's HEALTHCHECK. scripts/docker-test.sh runs the image's
-# binaries on exactly these.
+# is linked statically), the OpenCL loader with PoCL's CPU device, curl for
+# the image's HEALTHCHECK and clinfo to list the OpenCL devices of a GPU
+# host. scripts/docker-test.sh runs the image's binaries on exactly these.
 RUNTIME_PACKAGES=(
   libmicrohttpd12 libjansson4 libcurl4 libssl3 libsqlite3-0 libzstd1 zlib1g
-  ocl-icd-libopencl1 pocl-opencl-icd libopenblas0
+  ocl-icd-libopencl1 pocl-opencl-icd libopenblas0 clinfo
   curl ca-certificates
 )
 

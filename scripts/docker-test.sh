@@ -208,6 +208,12 @@ bind "$tmp/tmpdir" /tmp || { fail "bind /tmp"; finish; }
 as_user=(/usr/bin/setpriv "--reuid=$uid" "--regid=$gid" --clear-groups --inh-caps=-all
     --bounding-set=-all --no-new-privs)
 
+check "the image names NVIDIA's OpenCL library for the loader (docker run --gpus)" \
+    grep -qx libnvidia-opencl.so.1 "$mnt/etc/OpenCL/vendors/nvidia.icd"
+out=$(in_image clinfo -l 2>&1)
+check "clinfo in the image lists PoCL's CPU device" grep -qi 'portable computing language' <<<"$out" ||
+    printf '%s\n' "$out" | head -n 5 | sed 's/^/# /'
+
 out=$(in_image CAGEBIND_LISTEN=0.0.0.0:8080 "${as_user[@]}" "${entry[@]}" 2>&1)
 rc=$?
 check "the entry point refuses 0.0.0.0 without a token file, naming the remedy" \
