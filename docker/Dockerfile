@@ -15,9 +15,16 @@ SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 WORKDIR /src
 COPY scripts/deps.sh scripts/deps.sh
 RUN bash scripts/deps.sh && rm -rf /var/lib/apt/lists/*
-COPY . .
-# A build/ copied from the host is not trusted (.dockerignore leaves it out).
-RUN rm -rf build && make -j"$(nproc)" config=release install DESTDIR=/out PREFIX=/usr/local
+# Only what `make install` reads, so that a change to the tests or scripts
+# keeps the compiled layer cached.
+COPY Makefile ./
+COPY lib lib
+COPY kernels kernels
+COPY server server
+COPY client client
+COPY docs/man docs/man
+COPY docs/openapi.yaml docs/
+RUN make -j"$(nproc)" config=release install DESTDIR=/out PREFIX=/usr/local
 
 FROM ${BASE} AS runtime
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]

@@ -1,7 +1,8 @@
 # cagebindd with its data in a named volume and its API tokens as a secret
 # (docs/deploy.md). From the repository root:
-#   docker run --rm -v "$PWD/docker:/w" --entrypoint cagebindd cagebind \
-#       token add --tokens /w/cagebind-tokens alice --role admin
+#   docker build -f docker/Dockerfile -t cagebind .
+#   docker run --rm -u "$(id -u)" -v "$PWD/docker:/w" cagebind token add --tokens /w/cagebind-tokens alice --role admin
+#   sudo chown 10001:10001 docker/cagebind-tokens   # readable by the image's user
 #   docker compose -f docker/compose.yaml up -d
 # The secret is mounted as /run/secrets/cagebind-tokens, where the entry
 # point looks for it and passes --tokens; without it, the entry point refuses
@@ -33,8 +34,8 @@ services:
       - ALL
     security_opt:
       - no-new-privileges:true
-    # A GPU host (docs/deploy.md): an image with NVIDIA's OpenCL ICD, and
-    #   deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
+    # A GPU host with NVIDIA's Container Toolkit (docs/deploy.md):
+    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: all, capabilities: [gpu]}]}}}
 
 volumes:
   cagebind-data:

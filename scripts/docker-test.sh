@@ -210,7 +210,7 @@ as_user=(/usr/bin/setpriv "--reuid=$uid" "--regid=$gid" --clear-groups --inh-cap
 
 check "the image names NVIDIA's OpenCL library for the loader (docker run --gpus)" \
     grep -qx libnvidia-opencl.so.1 "$mnt/etc/OpenCL/vendors/nvidia.icd"
-out=$(in_image clinfo -l 2>&1)
+out=$(in_image "${as_user[@]}" clinfo -l 2>&1)
 check "clinfo in the image lists PoCL's CPU device" grep -qi 'portable computing language' <<<"$out" ||
     printf '%s\n' "$out" | head -n 5 | sed 's/^/# /'
 
@@ -219,20 +219,38 @@ rc=$?
 check "the entry point refuses 0.0.0.0 without a token file, naming the remedy" \
     sh -c "[ $rc = 2 ] && printf '%s' \"\$1\" | grep -q 'CAGEBIND_INSECURE_NO_AUTH'" _ "$out"
 
+# start_image_daemon [VAR=value...]: the image's entry point on 127.0.0.1:0;
+# sets url and daemon_pid. Not through in_image: $! must be the daemon
+# itself (chroot, env, setpriv and the entry point each exec the next).
+start_image_daemon() {
+    : >"$tmp/daemon.out"
+    chroot "$mnt" /usr/bin/env -i "${envs[@]}" CAGEBIND_LISTEN=127.0.0.1:0 "$@" "${as_user[@]}" \
+        "${entry[@]}" >"$tmp/daemon.out" 2>>"$work/daemon.log" &
+    daemon_pid=$!
+    url=""
+    for _ in $(seq 1 150); do
+        url=$(sed -n 's/^listening on //p' "$tmp/daemon.out")
+        [ -n "$url" ] && return 0
+        kill -0 "$daemon_pid" 2>/dev/null || return 1
+        sleep 0.1
+    done
+    return 1
+}
+stop_image_daemon() { # sets rc (the exit status) and stopped (1: within 10 s)
+    kill -TERM "$daemon_pid"
+    stopped=0
+    for _ in $(seq 1 100); do
+        kill -0 "$daemon_pid" 2>/dev/null || { stopped=1; break; }
+        sleep 0.1
+    done
+    wait "$daemon_pid" 2>/dev/null
+    rc=$?
+    daemon_pid=""
+}
+
 step "cagebindd from the image on 127.0.0.1:0"
-# Not through in_image: $! must be the daemon itself (chroot, env, setpriv
-# and the entry point each exec the next).
-chroot "$mnt" /usr/bin/env -i "${envs[@]}" CAGEBIND_LISTEN=127.0.0.1:0 "${as_user[@]}" "${entry[@]}" \
-    >"$tmp/daemon.out" 2>"$work/daemon.log" &
-daemon_pid=$!
-url=""
-for _ in $(seq 1 150); do
-    url=$(sed -n 's/^listening on //p' "$tmp/daemon.out")
-    [ -n "$url" ] && break
-    kill -0 "$daemon_pid" 2>/dev/null || break
-    sleep 0.1
-done
-if [ -z "$url" ]; then
+: >"$work/daemon.log"
+if ! start_image_daemon; then
     fail "the image's daemon starts under chroot" "$(tail -n 20 "$work/daemon.log")"
     finish
 fi
@@ -267,16 +285,33 @@ bad=$(find "$vol" ! -uid "$uid" -print -quit)
 check "the store is in the volume, every file owned by uid $uid" \
     sh -c "[ -d '$vol/data' ] && [ -n \"\$(ls -A '$vol/data')\" ] && [ -z '$bad' ]" || echo "# not owned: $bad"
 
-kill -TERM "$daemon_pid"
-stopped=0
-for _ in $(seq 1 100); do
-    kill -0 "$daemon_pid" 2>/dev/null || { stopped=1; break; }
-    sleep 0.1
-done
-wait "$daemon_pid" 2>/dev/null
-rc=$?
-daemon_pid=""
+stop_image_daemon
 check "SIGTERM stops it within 10 s, exit status 0 (got $rc)" sh -c "[ $stopped = 1 ] && [ $rc = 0 ]"
+
+# The token file, as the entry point hands it over: with a daemon that has
+# --tokens, a token made by the image's `token add` opens the API and no
+# token gets 401; with one that has not, the start is refused.
+tokens=/var/lib/cagebind/tokens
+if in_image /usr/local/bin/cagebindd --help | grep -qE -- '^ +--tokens '; then
+    out=$(in_image "${as_user[@]}" "${entry[@]}" token add --tokens "$tokens" ci --role admin 2>>"$work/daemon.log")
+    tok=$(printf '%s\n' "$out" | awk 'NF {t = $NF} END {print t}')
+    if [ -n "$tok" ] && start_image_daemon CAGEBIND_TOKENS="$tokens"; then
+        c1=$(curl -s -o /dev/null -w '%{http_code}' "$url/v1/meshes")
+        c2=$(curl -s -o /dev/null -w '%{http_code}' -H "Authorization: Bearer $tok" "$url/v1/meshes")
+        check "with the token file mounted, no token is 401 ($c1) and the token opens the API ($c2)" \
+            sh -c "[ '$c1' = 401 ] && [ '$c2' = 200 ]"
+        stop_image_daemon
+    else
+        fail "token add in the image, then the daemon with --tokens" "$(tail -n 5 "$work/daemon.log")"
+    fi
+else
+    echo "# this cagebindd has no --tokens: a mounted token file must stop the start"
+    echo x >"$vol/tokens"
+    out=$(in_image CAGEBIND_TOKENS="$tokens" CAGEBIND_LISTEN=127.0.0.1:0 "${as_user[@]}" "${entry[@]}" 2>&1)
+    rc=$?
+    check "a token file this daemon cannot use stops the start (status $rc)" \
+        sh -c "[ $rc = 2 ] && printf '%s' \"\$1\" | grep -q 'not starting without authentication'" _ "$out"
+fi
 
 echo "# docker-test: $((SECONDS - t_all)) s"
 finish
