@@ -70,5 +70,7 @@ if [ -f "$cert" ] || [ -f "$key" ]; then
     has_flag --tls-cert || die "$cert is mounted but this cagebindd has no --tls-cert"
     set -- "$@" --tls-cert "$cert" --tls-key "$key"
 fi
-mkdir -p "$state/data" "${CAGEBIND_CACHE_DIR:-$state/cache}"
+# Compiled OpenCL programs next to the data (the image sets the same).
+export CAGEBIND_CACHE_DIR="${CAGEBIND_CACHE_DIR:-$state/cache}"
+mkdir -p "$state/data" "$CAGEBIND_CACHE_DIR"
 exec "$daemon" "$@"

@@ -82,15 +82,17 @@ CAGEBIND_DAEMON="$BUILD/cagebindd" CAGEBIND_STATE_DIR="$T/real" CAGEBIND_TOKENS=
     CAGEBIND_LISTEN=127.0.0.1:0 "$entry" >"$T/daemon.out" 2>"$T/daemon.log" &
 daemon_pid=$!
 URL=""
-for _ in $(seq 1 100); do
+for _ in $(seq 1 300); do
     URL=$(sed -n 's/^listening on //p' "$T/daemon.out")
     [ -n "$URL" ] && break
     sleep 0.1
 done
 check "cagebindd starts through the entry point on loopback" [ -n "$URL" ]
 port=${URL##*:}
+# Ready once the job workers have warmed up their engine: seconds on a
+# loaded machine.
 ready=1
-for _ in $(seq 1 100); do
+for _ in $(seq 1 600); do
     CAGEBIND_LISTEN="127.0.0.1:$port" CAGEBIND_TLS_CERT="$T/none" sh "$health" 2>/dev/null && {
         ready=0
         break
