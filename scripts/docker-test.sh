@@ -19,7 +19,8 @@
 # Prints TAP lines and "docker: N passed, N failed" at the end. Outside CI a
 # missing tool skips with a message; under CI=true it fails.
 # Environment: CB_DEBIAN_MIRROR (debootstrap's mirror; its default if unset),
-# CB_DOCKER_KEEP=1 (keep build/docker/bookworm-minbase.tar's rootfs).
+# CB_DOCKER_FRESH=1 (bootstrap and import the base again), CB_DOCKER_KEEP=1
+# (keep the bootstrapped folder build/docker/rootfs).
 set -uo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root" || exit 1
@@ -110,7 +111,13 @@ check "docker/cagebindd.service: systemd-analyze security rates it ${sec:-?} (at
 
 # --- 2. the base image
 t0=$SECONDS
-if [ ! -s "$base_tar" ]; then
+# Without the tarball (a fresh clone, make clean), an imported base is used
+# as it is: importing it again would give it a new id and so rebuild every
+# layer. CB_DOCKER_FRESH=1 bootstraps anew.
+[ "${CB_DOCKER_FRESH:-}" = 1 ] && rm -f "$base_tar" "$work/base.imported"
+if [ ! -s "$base_tar" ] && [ "${CB_DOCKER_FRESH:-}" != 1 ] && podman image exists "$base_image"; then
+    echo "# using the imported $base_image (CB_DOCKER_FRESH=1 bootstraps anew)"
+elif [ ! -s "$base_tar" ]; then
     step "debootstrap --variant=minbase bookworm"
     rm -rf "$work/rootfs"
     if ! debootstrap --variant=minbase bookworm "$work/rootfs" ${CB_DEBIAN_MIRROR:+"$CB_DEBIAN_MIRROR"} \
@@ -122,7 +129,8 @@ if [ ! -s "$base_tar" ]; then
     [ "${CB_DOCKER_KEEP:-}" = 1 ] || rm -rf "$work/rootfs"
 fi
 # Imported again when the tarball is newer than the image made from it.
-if ! podman image exists "$base_image" || [ "$base_tar" -nt "$work/base.imported" ]; then
+if ! podman image exists "$base_image" ||
+    { [ -s "$base_tar" ] && [ "$base_tar" -nt "$work/base.imported" ]; }; then
     step "podman import $base_tar $base_image"
     if ! podman import "$base_tar" "$base_image" >"$work/import.log" 2>&1; then
         fail "podman import of the debootstrapped base" "$(tail -n 20 "$work/import.log")"
