@@ -125,6 +125,9 @@ elif [ ! -s "$base_tar" ]; then
         fail "debootstrap --variant=minbase bookworm" "$(tail -n 20 "$work/debootstrap.log")"
         finish
     fi
+    # As Debian's slim images: no package cache, no package lists (each
+    # stage's scripts/deps.sh runs apt-get update before it installs).
+    rm -rf "$work/rootfs/var/cache/apt/archives/"*.deb "$work/rootfs/var/lib/apt/lists/"*
     tar -C "$work/rootfs" --numeric-owner -cf "$base_tar.tmp" . && mv "$base_tar.tmp" "$base_tar"
     [ "${CB_DOCKER_KEEP:-}" = 1 ] || rm -rf "$work/rootfs"
 fi
@@ -143,11 +146,16 @@ ok "a Debian 12 minbase image $base_image ($((SECONDS - t0)) s)"
 # --- 3. the image
 t0=$SECONDS
 step "podman build --isolation chroot"
-if ! podman build --isolation chroot --format docker --layers \
-    --build-arg BASE="$base_image" -f docker/Dockerfile -t "$image" . >"$work/build.log" 2>&1; then
+# The build stage is tagged too, so that removing the untagged images of
+# earlier builds (about 2.8 GB each) keeps its layers: podman's cache.
+build_args=(--isolation chroot --format docker --layers --build-arg BASE="$base_image"
+    -f docker/Dockerfile)
+if ! { podman build "${build_args[@]}" --target build -t "${image%:*}:build" . &&
+    podman build "${build_args[@]}" -t "$image" .; } >"$work/build.log" 2>&1; then
     fail "podman build --isolation chroot of docker/Dockerfile" "$(tail -n 30 "$work/build.log")"
     finish
 fi
+podman image prune -f >/dev/null 2>&1
 ok "podman build of docker/Dockerfile ($((SECONDS - t0)) s)"
 size=$(podman image inspect --format '{{.Size}}' "$image")
 echo "# image size: $((size / 1000000)) MB"
