@@ -40,11 +40,11 @@ CPPFLAGS += -Ilib/include -Ilib -Itests/support -I$(BUILD)/gen -DCL_TARGET_OPENC
 CFLAGS   += $(CSTD) $(WARN) $(OPT) -pthread -MMD -MP
 LDFLAGS  += $(filter -fsanitize=%,$(OPT)) -pthread
 
-LIBS_ENGINE := -lOpenCL -lopenblas -ljansson -lcrypto -lm
+LIBS_ENGINE := -lOpenCL -lopenblas -ljansson -lcrypto -lpng -ljpeg -lm
 LIBS_SERVER := -lmicrohttpd -lsqlite3 -lzstd -lz $(LIBS_ENGINE)
 LIBS_CLIENT := -lcurl $(LIBS_ENGINE)
 
-LIB_SRC     := $(wildcard lib/core/*.c lib/io/*.c lib/geom/*.c lib/coords/*.c lib/cl/*.c lib/methods/*.c)
+LIB_SRC     := $(wildcard lib/core/*.c lib/io/*.c lib/geom/*.c lib/coords/*.c lib/plane/*.c lib/cl/*.c lib/methods/*.c)
 KERNELS     := $(sort $(wildcard kernels/*.cl))
 CLIENT_SRC  := $(wildcard client/*.c)
 SERVER_SRC  := $(wildcard server/*.c)

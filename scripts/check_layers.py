@@ -19,7 +19,7 @@ import sys
 # reads or writes files itself; cl runs the methods of coords on a device
 # and falls back to them. include/ (the public header) is beside every layer
 # and tools/ holds build-time programs, not library code.
-LAYERS = [("core",), ("geom",), ("coords",), ("io", "cl"), ("methods",)]
+LAYERS = [("core",), ("geom",), ("coords", "plane"), ("io", "cl"), ("methods",)]
 OUTSIDE = ("include", "tools")
 RANK = {f: i for i, group in enumerate(LAYERS) for f in group}
 

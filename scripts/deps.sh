@@ -14,6 +14,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential make pkg-config
   libmicrohttpd-dev libjansson-dev libcurl4-openssl-dev libssl-dev
+  libpng-dev libjpeg62-turbo-dev
   libsqlite3-dev libzstd-dev zlib1g-dev
   opencl-headers ocl-icd-opencl-dev ocl-icd-libopencl1 pocl-opencl-icd clinfo
   libopenblas-dev libclblast-dev

@@ -1088,6 +1088,170 @@ cb_result cb_bind_stream(const cb_mesh *cage, const double *pts, size_t npts,
 char *cb_bind_report_json(const cb_quality *q, const cb_bind_reports *rep,
                           const cb_sparse_report *s);
 
+/* ------------------------------------------------------------------------ */
+/* 2D cages, coordinates in the plane and image warping                      */
+
+/* A closed polygon, one outer boundary, in pixel coordinates of an image:
+ * origin at the top-left corner, x to the right, y down, the centre of the
+ * pixel in row i, column j at (j + 0.5, i + 0.5). After cb_cage2d_check its
+ * signed area (shoelace, in these coordinates) is positive. */
+typedef struct cb_cage2d {
+    size_t n;   /* vertices (= edges: vertex i to vertex i + 1 mod n) */
+    double *xy; /* 2 * n */
+} cb_cage2d;
+
+typedef enum cb_cage2d_format {
+    CB_CAGE2D_AUTO = 0, /* sniffed: '{' JSON, '<' SVG, otherwise text */
+    CB_CAGE2D_TEXT,     /* a vertex count, then one "x y" per line */
+    CB_CAGE2D_JSON,     /* {"vertices": [[x, y], ...]} */
+    CB_CAGE2D_SVG       /* the first <polygon points> or <path d> (M L H V Z) */
+} cb_cage2d_format;
+
+/* Most vertices a 2D cage may have (CB_ERR_LIMIT above). */
+#define CB_CAGE2D_MAX_VERTS 16384
+
+/* Reads a 2D cage; name labels errors (file and line). A last vertex equal
+ * to the first is dropped (the polygon is closed by definition); an SVG
+ * path must end with Z or at its start. On failure *out is zeroed. Errors:
+ * CB_ERR_PARSE, CB_ERR_TRUNCATED (fewer vertices than the count),
+ * CB_ERR_NONFINITE, CB_ERR_LIMIT, CB_ERR_FORMAT (an SVG without a polygon
+ * or path, a curve segment), CB_ERR_NOMEM, CB_ERR_IO. */
+cb_result cb_cage2d_read_memory(const void *data, size_t size, cb_cage2d_format fmt,
+                                const char *name, cb_cage2d *out, cb_error *err);
+cb_result cb_cage2d_read_file(const char *path, cb_cage2d_format fmt, cb_cage2d *out,
+                              cb_error *err);
+/* Format from the extension (.json, .svg, otherwise text). */
+cb_cage2d_format cb_cage2d_format_from_path(const char *path);
+void cb_cage2d_free(cb_cage2d *c);
+/* A deep copy; CB_ERR_NOMEM. */
+cb_result cb_cage2d_copy(const cb_cage2d *src, cb_cage2d *dst, cb_error *err);
+/* For a cage drawn y-up: y becomes height - y (height of the image). */
+void cb_cage2d_flip_y(cb_cage2d *c, double height);
+
+typedef struct cb_cage2d_report {
+    size_t nverts;
+    double area;               /* signed, after any flip */
+    int flipped;               /* the input turned the other way: reversed */
+    size_t degenerate_edges;   /* zero length, or turning back on the previous one */
+    size_t self_intersections; /* intersecting pairs of non-adjacent edges */
+    int ok;
+    char reason[256]; /* why refused, "" when ok */
+} cb_cage2d_report;
+
+/* Validates a 2D cage with exact predicates: at least 3 vertices, no
+ * degenerate edge, simple (no two non-adjacent edges touch), non-zero area;
+ * reverses it in place when its area is negative (report->flipped).
+ * CB_OK for a usable cage, CB_ERR_CAGE (report->reason) otherwise. */
+cb_result cb_cage2d_check(cb_cage2d *c, cb_cage2d_report *report, cb_error *err);
+
+/* Mean value coordinates (Floater 2003; Hormann & Floater 2006 for
+ * arbitrary polygons): w must hold npts * cage->n doubles (row per point).
+ * Defined everywhere in the plane: inside, outside (signed weights) and on
+ * the boundary (linear along an edge, exact at a vertex). */
+cb_result cb_mvc2d(const cb_cage2d *cage, const double *pts, size_t npts, double *w,
+                   cb_error *err);
+
+/* Green coordinates in the plane (Lipman, Levin & Cohen-Or 2008): phi holds
+ * npts * n vertex coordinates, psi npts * n edge coordinates (edge j from
+ * vertex j to j + 1). A point outside the cage gets the extension across
+ * its nearest edge (op. cit. §3.4), so the map is continuous through that
+ * edge. */
+cb_result cb_green2d(const cb_cage2d *cage, const double *pts, size_t npts, double *phi,
+                     double *psi, cb_error *err);
+/* The Green map of npts points: out[p] = sum phi v'_i + sum psi s_j n'_j,
+ * n'_j the outward unit normal of the deformed edge j and s_j its length
+ * over the rest length. out holds 2 * npts doubles. CB_ERR_MISMATCH for
+ * cages of different sizes, CB_ERR_NOMEM. */
+cb_result cb_green2d_apply(const cb_cage2d *rest, const cb_cage2d *deformed, const double *phi,
+                           const double *psi, size_t npts, double *out, cb_error *err);
+
+/* Harmonic coordinates on a regular grid of nx * ny nodes, node (i, j) at
+ * (x0 + i * h, y0 + j * h): the Laplace equation inside the cage with the
+ * cage's piecewise linear hat functions on its boundary (Joshi et al. 2007),
+ * solved by a cascadic multigrid of Gauss-Seidel sweeps until the largest
+ * update is below tol (default 1e-6). w holds nx * ny * n doubles (row per
+ * node); nodes outside the cage get the values of the nearest boundary
+ * point, so weights are in [0, 1] everywhere and sum to 1. */
+typedef struct cb_grid2d {
+    size_t nx, ny;
+    double x0, y0, h;
+} cb_grid2d;
+cb_result cb_harmonic2d(const cb_cage2d *cage, const cb_grid2d *grid, double tol, double *w,
+                        cb_error *err);
+
+/* Images: interleaved channels, 8 or 16 bits (16-bit samples native-endian
+ * uint16_t), rows top to bottom. */
+typedef struct cb_image {
+    size_t width, height;
+    int channels; /* 1 grey, 2 grey + alpha, 3 RGB, 4 RGBA */
+    int depth;    /* 8 or 16 */
+    void *pixels; /* width * height * channels * depth / 8 bytes */
+    void *icc;    /* colour profile (PNG iCCP, JPEG APP2), or NULL */
+    size_t icc_size;
+    char *icc_name; /* the PNG profile name, or NULL */
+} cb_image;
+
+#define CB_IMAGE_MAX_PIXELS_DEFAULT ((size_t)256 << 20)
+
+/* Reads a PNG (8 or 16 bit; palettes expanded) or a JPEG (8 bit, grey or
+ * RGB; CMYK refused), sniffed from its first bytes. A header with more
+ * than max_pixels pixels (0: the default, 256 Mi) is CB_ERR_LIMIT before
+ * any pixel is decoded. Errors: CB_ERR_FORMAT, CB_ERR_PARSE (a damaged
+ * file), CB_ERR_LIMIT, CB_ERR_NOMEM, CB_ERR_IO. */
+cb_result cb_image_read_memory(const void *data, size_t size, const char *name,
+                               size_t max_pixels, cb_image *out, cb_error *err);
+cb_result cb_image_read_file(const char *path, size_t max_pixels, cb_image *out, cb_error *err);
+/* PNG with the profile when the image has one; *data malloc'ed. */
+cb_result cb_image_write_png_memory(const cb_image *img, void **data, size_t *size,
+                                    cb_error *err);
+/* PNG or, for a .jpg / .jpeg path and an 8-bit image, JPEG (quality 92;
+ * alpha dropped). Written to PATH.tmp, then renamed. */
+cb_result cb_image_write_file(const char *path, const cb_image *img, cb_error *err);
+void cb_image_free(cb_image *img);
+
+typedef enum cb_method2d { CB_2D_MVC = 0, CB_2D_GREEN, CB_2D_HARMONIC } cb_method2d;
+/* "mvc", "green", "harmonic"; -1 for another name. */
+int cb_method2d_from_name(const char *name);
+const char *cb_method2d_name(cb_method2d m);
+
+typedef struct cb_warp_options {
+    cb_method2d method;
+    double grid;         /* cell size in pixels, default 4 */
+    int backward;        /* per output pixel, Newton inversion of the grid map */
+    int keep_outside;    /* pixels outside the cage kept; otherwise transparent */
+    double harmonic_tol; /* default 1e-6 */
+} cb_warp_options;
+
+/* The warped grid against the rest grid (thesis ch. 5 in the plane): over
+ * the cells whose four nodes are inside the cage. */
+typedef struct cb_grid2d_measures {
+    size_t cells;
+    double area_ratio_mean, area_ratio_min, area_ratio_max;
+    double angle_dev_mean, angle_dev_max; /* |corner angle - 90 deg|, degrees */
+} cb_grid2d_measures;
+
+typedef struct cb_warp_stats {
+    cb_grid2d grid;
+    double coords_s, raster_s; /* seconds: coordinates at the nodes, drawing */
+    cb_grid2d_measures measures;
+} cb_warp_stats;
+
+/* Warps an image by the cage pair (thesis §3.4): coordinates at the nodes
+ * of a grid over the image, the nodes moved by the deformed cage, each
+ * moved cell drawn from its rest cell with bilinear sampling. The output has
+ * the input's size, depth and profile; without keep_outside it gains an
+ * alpha channel, zero outside the image of the cage. stats may be NULL.
+ * Errors: CB_ERR_MISMATCH (cages of different sizes), CB_ERR_INVALID,
+ * CB_ERR_LIMIT, CB_ERR_NOMEM. */
+cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage2d *deformed,
+                        const cb_warp_options *opt, cb_image *out, cb_warp_stats *stats,
+                        cb_error *err);
+
+/* Measures of a moved grid (2 * nx * ny node positions) against its rest
+ * grid; a cell counts when mask is NULL or its four nodes are set in mask. */
+void cb_grid2d_measure(const double *rest, const double *moved, size_t nx, size_t ny,
+                       const unsigned char *mask, cb_grid2d_measures *m);
+
 #if defined(__GNUC__) && __GNUC__ >= 4
 #pragma GCC visibility pop
 #endif
