@@ -87,6 +87,8 @@ void cli_measure_compare(const cb_mesh *a, const cb_measures *ma, const cb_mesh 
 /* cagebind report: one self-contained HTML page comparing weight files. */
 int cmd_report(int argc, char **argv);
 int cmd_devices(int argc, char **argv);
+/* cagebind warp: an image deformed by a 2D cage pair. */
+int cmd_warp(int argc, char **argv);
 /* Remote mode: the same commands against a cagebindd server. */
 int cli_remote(const char *server, const char *cmd, int argc, char **argv);
 

@@ -56,6 +56,17 @@ static const cli_command commands[] = {
      "      the deformed model from three views, the measures of 'measure' with\n"
      "      histograms on shared ranges, and the distances between the results\n",
      NULL, 0},
+    {"warp",
+     "  warp IMAGE CAGE DEFORMED_CAGE -o OUT.{png,jpg} [--method mvc|green|harmonic]\n"
+     "       [--grid PX] [--backward] [--keep-outside] [--y-up] [--max-pixels N]\n"
+     "       [--json] [-q|--quiet]\n"
+     "      deform a PNG (8/16 bit) or JPEG by a 2D cage (text, JSON or SVG, in\n"
+     "      pixels: origin top-left, y down; --y-up for a y-up drawing) and its\n"
+     "      deformed copy: coordinates on a grid of PX-pixel cells (default 4),\n"
+     "      cells drawn bilinearly; outside the cage transparent, or kept with\n"
+     "      --keep-outside; --backward inverts the exact map per pixel (Newton);\n"
+     "      prints the warped grid's area ratios and angle deviations\n",
+     NULL, 0},
     {"devices",
      "  devices [--json]\n"
      "      list OpenCL platforms and devices (with --server: the server's)\n",
@@ -248,5 +259,6 @@ int main(int argc, char **argv)
     if (strcmp(cmd, "measure") == 0) return cmd_measure(sub_argc, sub_argv);
     if (strcmp(cmd, "report") == 0) return cmd_report(sub_argc, sub_argv);
     if (strcmp(cmd, "devices") == 0) return cmd_devices(sub_argc, sub_argv);
+    if (strcmp(cmd, "warp") == 0) return cmd_warp(sub_argc, sub_argv);
     return cli_usage_error("unknown command '%s'", cmd);
 }

@@ -31,7 +31,8 @@ static void read_fails(const char *text, cb_cage2d_format fmt, cb_result code, l
     assert_int_equal(c.n, 0);
     assert_string_equal(err.file, "bad.txt");
     assert_true(err.message[0] != 0);
-    if (line >= 0 && err.line != line) fail_msg("'%s': line %ld, want %ld", text, err.line, line);
+    if (line >= 0 && err.line != line)
+        fail_msg("'%s': line %ld, want %ld", text, err.line, line);
 }
 
 static void expect_square(const cb_cage2d *c)
@@ -76,7 +77,8 @@ static void bad_cage_files_fail_with_the_line(void **state)
     read_fails("{\"vertices\": \n[[0, 0], [1, 2]", CB_CAGE2D_JSON, CB_ERR_PARSE, 2);
     read_fails("{\"points\": []}", CB_CAGE2D_JSON, CB_ERR_PARSE, -1);
     read_fails("<svg></svg>", CB_CAGE2D_SVG, CB_ERR_FORMAT, -1);
-    read_fails("<svg>\n\n<path d='M0 0 C1 1 2 2 3 3 Z'/></svg>", CB_CAGE2D_SVG, CB_ERR_FORMAT, 3);
+    read_fails("<svg>\n\n<path d='M0 0 C1 1 2 2 3 3 Z'/></svg>", CB_CAGE2D_SVG, CB_ERR_FORMAT,
+               3);
     read_fails("<svg><path d='M0 0 L1 0 L1 1'/></svg>", CB_CAGE2D_SVG, CB_ERR_CAGE, 1);
     read_fails("<svg><path d='M0 0 L1 0 L1 1 Z M5 5 L6 5 L6 6 Z'/></svg>", CB_CAGE2D_SVG,
                CB_ERR_FORMAT, 1);
@@ -123,12 +125,12 @@ static void validation_flips_clockwise_cages_and_refuses_bad_ones(void **state)
     cb_cage2d_free(&c);
 
     const char *bad[] = {
-        "4\n0 0\n10 10\n10 0\n0 10\n",        /* bow tie */
-        "4\n0 0\n10 0\n10 0\n0 10\n",         /* zero-length edge */
-        "4\n0 0\n10 0\n5 0\n0 10\n",          /* turns back along itself */
-        "5\n0 0\n10 0\n10 10\n5 0\n0 10\n",   /* a vertex on another edge */
-        "3\n0 0\n1 1\n2 2\n",                 /* no area */
-        "2\n0 0\n1 1\n",                      /* too few */
+        "4\n0 0\n10 10\n10 0\n0 10\n",      /* bow tie */
+        "4\n0 0\n10 0\n10 0\n0 10\n",       /* zero-length edge */
+        "4\n0 0\n10 0\n5 0\n0 10\n",        /* turns back along itself */
+        "5\n0 0\n10 0\n10 10\n5 0\n0 10\n", /* a vertex on another edge */
+        "3\n0 0\n1 1\n2 2\n",               /* no area */
+        "2\n0 0\n1 1\n",                    /* too few */
     };
     for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
         c = read_ok(bad[i], CB_CAGE2D_TEXT);
@@ -165,7 +167,8 @@ static cb_cage2d star_cage(size_t n)
     return c;
 }
 
-static void mvc_has_partition_of_unity_and_linear_precision_inside_outside_and_on_edges(void **state)
+static void mvc_has_partition_of_unity_and_linear_precision_inside_outside_and_on_edges(
+    void **state)
 {
     cb_cage2d c = star_cage(12);
     cb_cage2d_report rep;
@@ -205,9 +208,14 @@ static void mvc_of_a_triangle_are_barycentric_coordinates(void **state)
     assert_int_equal(cb_mvc2d(&c, p, 3, w, NULL), CB_OK);
     for (int i = 0; i < 3; i++) {
         const double *x = p + 2 * i;
-        double d = (tri[2] - tri[0]) * (tri[5] - tri[1]) - (tri[4] - tri[0]) * (tri[3] - tri[1]);
-        double b1 = ((x[0] - tri[0]) * (tri[5] - tri[1]) - (tri[4] - tri[0]) * (x[1] - tri[1])) / d;
-        double b2 = ((tri[2] - tri[0]) * (x[1] - tri[1]) - (x[0] - tri[0]) * (tri[3] - tri[1])) / d;
+        double d = (tri[2] - tri[0]) * (tri[5] - tri[1]) -
+                   (tri[4] - tri[0]) * (tri[3] - tri[1]);
+        double b1 = ((x[0] - tri[0]) * (tri[5] - tri[1]) -
+                     (tri[4] - tri[0]) * (x[1] - tri[1])) /
+                    d;
+        double b2 = ((tri[2] - tri[0]) * (x[1] - tri[1]) -
+                     (x[0] - tri[0]) * (tri[3] - tri[1])) /
+                    d;
         double b0 = 1 - b1 - b2;
         assert_true(fabs(w[3 * i] - b0) < 1e-12);
         assert_true(fabs(w[3 * i + 1] - b1) < 1e-12);
@@ -258,6 +266,40 @@ static void green_reproduces_similarities_exactly_inside_and_outside(void **stat
     cb_cage2d_free(&d);
 }
 
+static void harmonic_weights_are_non_negative_sum_to_one_and_are_nearly_linear(void **state)
+{
+    cb_cage2d c = star_cage(8);
+    cb_cage2d_report rep;
+    assert_int_equal(cb_cage2d_check(&c, &rep, NULL), CB_OK);
+    cb_grid2d g = {81, 81, 0, 0, 0.5};
+    double *w = malloc(g.nx * g.ny * c.n * sizeof *w);
+    cb_error err = {0};
+    assert_int_equal(cb_harmonic2d(&c, &g, 1e-9, w, &err), CB_OK);
+    double worst_lp = 0;
+    for (size_t j = 0; j < g.ny; j++)
+        for (size_t i = 0; i < g.nx; i++) {
+            const double *row = w + (j * g.nx + i) * c.n;
+            double s = 0, x = 0, y = 0, p[2] = {g.x0 + (double)i * g.h, g.y0 + (double)j * g.h};
+            for (size_t v = 0; v < c.n; v++) {
+                if (!(row[v] >= -1e-9)) fail_msg("node %zu %zu: w[%zu] = %g", i, j, v, row[v]);
+                s += row[v], x += row[v] * c.xy[2 * v], y += row[v] * c.xy[2 * v + 1];
+            }
+            assert_true(fabs(s - 1) < 1e-12);
+            double mvcw[8];
+            cb_mvc2d(&c, p, 1, mvcw, NULL);
+            int inside = 1;
+            for (size_t v = 0; v < c.n; v++) inside &= mvcw[v] > 0.02;
+            if (inside) {
+                double e = hypot(x - p[0], y - p[1]);
+                if (e > worst_lp) worst_lp = e;
+            }
+        }
+    /* The boundary is a staircase of the grid: linear precision to about a step. */
+    if (worst_lp > g.h) fail_msg("harmonic: linear precision off by %g", worst_lp);
+    free(w);
+    cb_cage2d_free(&c);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -266,9 +308,11 @@ int main(void)
         cmocka_unit_test(every_truncation_of_a_cage_file_is_read_or_refused_cleanly),
         cmocka_unit_test(validation_flips_clockwise_cages_and_refuses_bad_ones),
         cmocka_unit_test(flip_y_mirrors_in_the_image_height),
-        cmocka_unit_test(mvc_has_partition_of_unity_and_linear_precision_inside_outside_and_on_edges),
+        cmocka_unit_test(
+            mvc_has_partition_of_unity_and_linear_precision_inside_outside_and_on_edges),
         cmocka_unit_test(mvc_of_a_triangle_are_barycentric_coordinates),
         cmocka_unit_test(green_reproduces_similarities_exactly_inside_and_outside),
+        cmocka_unit_test(harmonic_weights_are_non_negative_sum_to_one_and_are_nearly_linear),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1125,6 +1125,10 @@ cb_cage2d_format cb_cage2d_format_from_path(const char *path);
 void cb_cage2d_free(cb_cage2d *c);
 /* A deep copy; CB_ERR_NOMEM. */
 cb_result cb_cage2d_copy(const cb_cage2d *src, cb_cage2d *dst, cb_error *err);
+/* Reverses the vertex order (vertex i becomes vertex n - 1 - i), as
+ * cb_cage2d_check does to a cage that turns negatively: apply it to a
+ * deformed copy of such a cage too. */
+void cb_cage2d_reverse(cb_cage2d *c);
 /* For a cage drawn y-up: y becomes height - y (height of the image). */
 void cb_cage2d_flip_y(cb_cage2d *c, double height);
 

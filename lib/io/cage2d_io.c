@@ -58,7 +58,8 @@ static int number(const char **p, int commas, double *v)
     *v = strtod(s, &end);
     if (end == s) return 0;
     for (const char *q = s; q < end; q++)
-        if (*q == 'x' || *q == 'X' || *q == 'n' || *q == 'N' || *q == 'i' || *q == 'I') return 0;
+        if (*q == 'x' || *q == 'X' || *q == 'n' || *q == 'N' || *q == 'i' || *q == 'I')
+            return 0;
     *p = end;
     return 1;
 }
@@ -76,7 +77,9 @@ static cb_result read_text(const char *s, const char *name, builder *b, cb_error
         p++;
         line++;
     }
-    if (!*p) return cbi_fail(err, CB_ERR_TRUNCATED, name, line, -1, "empty 2D cage: no vertex count");
+    if (!*p)
+        return cbi_fail(err, CB_ERR_TRUNCATED, name, line, -1,
+                        "empty 2D cage: no vertex count");
     char *end;
     errno = 0;
     unsigned long long count = strtoull(p, &end, 10);
@@ -88,7 +91,8 @@ static cb_result read_text(const char *s, const char *name, builder *b, cb_error
     p = end;
     while (*p == ' ' || *p == '\t' || *p == '\r') p++;
     if (*p && *p != '\n')
-        return cbi_fail(err, CB_ERR_PARSE, name, line, -1, "unexpected text after the vertex count");
+        return cbi_fail(err, CB_ERR_PARSE, name, line, -1,
+                        "unexpected text after the vertex count");
     for (unsigned long long k = 0; k < count; k++) {
         for (;;) {
             if (*p == '\n') p++, line++;
@@ -130,7 +134,8 @@ static cb_result read_text(const char *s, const char *name, builder *b, cb_error
     return CB_OK;
 }
 
-static cb_result read_json(const char *s, size_t size, const char *name, builder *b, cb_error *err)
+static cb_result read_json(const char *s, size_t size, const char *name, builder *b,
+                           cb_error *err)
 {
     json_error_t je;
     json_t *root = cbi_json_loadb(s, size, &je);
@@ -153,8 +158,8 @@ static cb_result read_json(const char *s, size_t size, const char *name, builder
     }
     for (size_t i = 0; i < json_array_size(v); i++) {
         json_t *e = json_array_get(v, i);
-        if (!json_is_array(e) || json_array_size(e) != 2 || !json_is_number(json_array_get(e, 0)) ||
-            !json_is_number(json_array_get(e, 1))) {
+        if (!json_is_array(e) || json_array_size(e) != 2 ||
+            !json_is_number(json_array_get(e, 0)) || !json_is_number(json_array_get(e, 1))) {
             r = cbi_fail(err, CB_ERR_PARSE, name, 1, -1,
                          "vertices[%zu]: expected an [x, y] pair of numbers", i);
             goto out;
@@ -234,8 +239,8 @@ static cb_result svg_points(const char *s, const char *v, size_t len, const char
     return CB_OK;
 }
 
-static cb_result svg_path(const char *s, const char *v, size_t len, const char *name, builder *b,
-                          cb_error *err)
+static cb_result svg_path(const char *s, const char *v, size_t len, const char *name,
+                          builder *b, cb_error *err)
 {
     const char *p = v, *end = v + len;
     char cmd = 0;
@@ -298,8 +303,8 @@ static cb_result svg_path(const char *s, const char *v, size_t len, const char *
             break;
         }
         if (!isfinite(x) || !isfinite(y))
-            return cbi_fail(err, CB_ERR_NONFINITE, name, line, -1, "path point %zu is not finite",
-                            b->n + 1);
+            return cbi_fail(err, CB_ERR_NONFINITE, name, line, -1,
+                            "path point %zu is not finite", b->n + 1);
         if (b->n >= CB_CAGE2D_MAX_VERTS)
             return cbi_fail(err, CB_ERR_LIMIT, name, line, -1, "more than %d vertices",
                             CB_CAGE2D_MAX_VERTS);
@@ -333,7 +338,8 @@ static cb_result read_svg(const char *s, const char *name, builder *b, cb_error 
     }
     const char *el = poly ? poly : path;
     if (!el)
-        return cbi_fail(err, CB_ERR_FORMAT, name, 0, -1, "SVG has no <polygon> or <path> element");
+        return cbi_fail(err, CB_ERR_FORMAT, name, 0, -1,
+                        "SVG has no <polygon> or <path> element");
     long line = line_of(s, el);
     const char *v;
     size_t len;
@@ -365,8 +371,9 @@ cb_result cb_cage2d_read_memory(const void *data, size_t size, cb_cage2d_format 
     s[size] = 0;
     if (strlen(s) != size) {
         free(s);
-        return cbi_fail(err, CB_ERR_PARSE, name, line_of((const char *)data, memchr(data, 0, size)),
-                        -1, "NUL byte in a text file");
+        return cbi_fail(err, CB_ERR_PARSE, name,
+                        line_of((const char *)data, memchr(data, 0, size)), -1,
+                        "NUL byte in a text file");
     }
     if (fmt == CB_CAGE2D_AUTO) {
         const char *p = s;
@@ -379,7 +386,8 @@ cb_result cb_cage2d_read_memory(const void *data, size_t size, cb_cage2d_format 
     case CB_CAGE2D_JSON: r = read_json(s, size, name, &b, err); break;
     case CB_CAGE2D_SVG: r = read_svg(s, name, &b, err); break;
     case CB_CAGE2D_TEXT: r = read_text(s, name, &b, err); break;
-    default: r = cbi_fail(err, CB_ERR_FORMAT, name, 0, -1, "unknown 2D cage format %d", (int)fmt);
+    default:
+        r = cbi_fail(err, CB_ERR_FORMAT, name, 0, -1, "unknown 2D cage format %d", (int)fmt);
     }
     free(s);
     if (r) {

@@ -39,7 +39,21 @@ void cb_cage2d_flip_y(cb_cage2d *c, double height)
     for (size_t i = 0; i < c->n; i++) c->xy[2 * i + 1] = height - c->xy[2 * i + 1];
 }
 
-static const double *V(const cb_cage2d *c, size_t i) { return c->xy + 2 * (i % c->n); }
+void cb_cage2d_reverse(cb_cage2d *c)
+{
+    for (size_t i = 0, k = c->n ? c->n - 1 : 0; i < k; i++, k--) {
+        double t0 = c->xy[2 * i], t1 = c->xy[2 * i + 1];
+        c->xy[2 * i] = c->xy[2 * k];
+        c->xy[2 * i + 1] = c->xy[2 * k + 1];
+        c->xy[2 * k] = t0;
+        c->xy[2 * k + 1] = t1;
+    }
+}
+
+static const double *V(const cb_cage2d *c, size_t i)
+{
+    return c->xy + 2 * (i % c->n);
+}
 
 /* p on the closed segment ab, given that a, b, p are collinear. */
 static int on_segment(const double a[2], const double b[2], const double p[2])
@@ -67,8 +81,8 @@ cb_result cb_cage2d_check(cb_cage2d *c, cb_cage2d_report *rep, cb_error *err)
     memset(rep, 0, sizeof *rep);
     rep->nverts = c->n;
     if (c->n < 3) {
-        snprintf(rep->reason, sizeof rep->reason, "a polygon needs at least 3 vertices, got %zu",
-                 c->n);
+        snprintf(rep->reason, sizeof rep->reason,
+                 "a polygon needs at least 3 vertices, got %zu", c->n);
         return cbi_err(err, CB_ERR_CAGE, "2D cage refused: %s", rep->reason);
     }
     if (c->n > CB_CAGE2D_MAX_VERTS)
@@ -116,13 +130,7 @@ cb_result cb_cage2d_check(cb_cage2d *c, cb_cage2d_report *rep, cb_error *err)
         return cbi_err(err, CB_ERR_CAGE, "2D cage refused: %s", rep->reason);
     }
     if (area < 0) {
-        for (size_t i = 0, k = n - 1; i < k; i++, k--) {
-            double t0 = c->xy[2 * i], t1 = c->xy[2 * i + 1];
-            c->xy[2 * i] = c->xy[2 * k];
-            c->xy[2 * i + 1] = c->xy[2 * k + 1];
-            c->xy[2 * k] = t0;
-            c->xy[2 * k + 1] = t1;
-        }
+        cb_cage2d_reverse(c);
         area = -area;
         rep->flipped = 1;
     }

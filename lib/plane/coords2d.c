@@ -152,18 +152,20 @@ cb_result cb_green2d(const cb_cage2d *cage, const double *pts, size_t npts, doub
 }
 
 cb_result cb_green2d_apply(const cb_cage2d *rest, const cb_cage2d *def, const double *phi,
-                          const double *psi, size_t npts, double *out, cb_error *err)
+                           const double *psi, size_t npts, double *out, cb_error *err)
 {
     size_t n = rest->n;
     if (def->n != n)
-        return cbi_err(err, CB_ERR_MISMATCH, "deformed cage has %zu vertices, the rest cage %zu",
-                       def->n, n);
+        return cbi_err(err, CB_ERR_MISMATCH,
+                       "deformed cage has %zu vertices, the rest cage %zu", def->n, n);
     double *t = cbi_alloc_array(2 * n, sizeof *t);
     if (!t) return cbi_err(err, CB_ERR_NOMEM, "out of memory");
     for (size_t j = 0; j < n; j++) {
         size_t k = (j + 1) % n;
-        double rx = rest->xy[2 * k] - rest->xy[2 * j], ry = rest->xy[2 * k + 1] - rest->xy[2 * j + 1];
-        double dx = def->xy[2 * k] - def->xy[2 * j], dy = def->xy[2 * k + 1] - def->xy[2 * j + 1];
+        double rx = rest->xy[2 * k] - rest->xy[2 * j],
+               ry = rest->xy[2 * k + 1] - rest->xy[2 * j + 1];
+        double dx = def->xy[2 * k] - def->xy[2 * j],
+               dy = def->xy[2 * k + 1] - def->xy[2 * j + 1];
         /* s_j n'_j = (|d| / |r|) (dy, -dx) / |d| */
         double lr = hypot(rx, ry);
         t[2 * j] = dy / lr;

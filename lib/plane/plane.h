@@ -12,6 +12,18 @@ double cbi_cage2d_nearest(const cb_cage2d *c, const double p[2], size_t *edge, d
  * go either way). */
 int cbi_cage2d_inside(const cb_cage2d *c, const double p[2]);
 
+/* Boundary values of k components at the point of edge `edge` at parameter
+ * t (0 at its first vertex). */
+typedef void (*cbi_boundary2d)(const void *ctx, size_t edge, double t, double *out);
+
+/* Harmonic interpolation on grid g of k components: nodes outside the cage
+ * take the boundary values of their nearest boundary point, the others
+ * solve the 5-point Laplace equation (cascadic multigrid, SOR sweeps until
+ * the largest update is below tol). vals holds nx * ny * k doubles. */
+cb_result cbi_harmonic2d_solve(const cb_cage2d *c, const cb_grid2d *g, size_t k,
+                               cbi_boundary2d bv, const void *ctx, double tol, double *vals,
+                               cb_error *err);
+
 /* Seconds on a monotonic clock. */
 double cbi_now(void);
 
