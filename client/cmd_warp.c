@@ -44,11 +44,11 @@ int cmd_warp(int argc, char **argv)
     const char *out_path = NULL, *method = "mvc", *grid = NULL, *max_px = NULL;
     int backward = 0, keep = 0, y_up = 0, json = 0, quiet = 0;
     cli_opt opts[] = {
-        {"--output", "-o", 1, &out_path, NULL}, {"--method", NULL, 1, &method, NULL},
-        {"--grid", NULL, 1, &grid, NULL},       {"--max-pixels", NULL, 1, &max_px, NULL},
+        {"--output", "-o", 1, &out_path, NULL},   {"--method", NULL, 1, &method, NULL},
+        {"--grid", NULL, 1, &grid, NULL},         {"--max-pixels", NULL, 1, &max_px, NULL},
         {"--backward", NULL, 0, NULL, &backward}, {"--keep-outside", NULL, 0, NULL, &keep},
-        {"--y-up", NULL, 0, NULL, &y_up},       {"--json", NULL, 0, NULL, &json},
-        {"--quiet", "-q", 0, NULL, &quiet},     {NULL, NULL, 0, NULL, NULL},
+        {"--y-up", NULL, 0, NULL, &y_up},         {"--json", NULL, 0, NULL, &json},
+        {"--quiet", "-q", 0, NULL, &quiet},       {NULL, NULL, 0, NULL, NULL},
     };
     cli_args a;
     int rc = cli_parse(argc, argv, opts, &a);
@@ -107,11 +107,12 @@ int cmd_warp(int argc, char **argv)
                               "method", cb_method2d_name(wo.method), "output", out_path,
                               "width", (json_int_t)in.width, "height", (json_int_t)in.height,
                               "cage_vertices", (json_int_t)rest.n, "cage_flipped", rr.flipped,
-                              "grid", "nx", (json_int_t)st.grid.nx, "ny", (json_int_t)st.grid.ny,
-                              "cell", st.grid.h, "backward", backward, "keep_outside", keep);
+                              "grid", "nx", (json_int_t)st.grid.nx, "ny",
+                              (json_int_t)st.grid.ny, "cell", st.grid.h, "backward", backward,
+                              "keep_outside", keep);
         json_t *t = json_pack("{s:f, s:f, s:f, s:f, s:f}", "read_s", t1 - t0, "coords_s",
-                              st.coords_s, "raster_s", st.raster_s, "write_s", t3 - t2, "total_s",
-                              t3 - t0);
+                              st.coords_s, "raster_s", st.raster_s, "write_s", t3 - t2,
+                              "total_s", t3 - t0);
         json_t *mj = json_pack("{s:I}", "cells", (json_int_t)ms->cells);
         if (!o || !t || !mj) {
             json_decref(o), json_decref(t), json_decref(mj);
@@ -130,8 +131,8 @@ int cmd_warp(int argc, char **argv)
         rc = cli_print_json(json_dumps(o, JSON_INDENT(2) | JSON_SORT_KEYS));
         json_decref(o);
     } else if (!quiet) {
-        printf("warp %s -> %s: %zu x %zu, %s, grid %zu x %zu nodes (cell %g px)%s%s\n", a.pos[0],
-               out_path, in.width, in.height, cb_method2d_name(wo.method), st.grid.nx,
+        printf("warp %s -> %s: %zu x %zu, %s, grid %zu x %zu nodes (cell %g px)%s%s\n",
+               a.pos[0], out_path, in.width, in.height, cb_method2d_name(wo.method), st.grid.nx,
                st.grid.ny, st.grid.h, backward ? ", backward" : "",
                rr.flipped ? ", cages reversed to turn positively" : "");
         printf("  time      read %.3f s, coordinates %.3f s, raster %.3f s, write %.3f s\n",

@@ -3,13 +3,12 @@
 polygon cages around it, with the standard library only (zlib, struct).
 
   scripts/chessboard.py OUTDIR [--size N] [--squares K] [--rgba] [--depth 8|16]
-                        [--icc]
 
 OUTDIR gets chess.png (N x N, K x K squares), cage.txt (a 16-vertex
 rectangle inset by N/8, in the thesis's text format), bend.txt (the same
 cage bent: its top and bottom edges follow an arc, as in the thesis's
 figure 3.19), similar.txt (the cage rotated by 20 degrees and scaled by 0.8
-about the image centre) and, with --icc, a PNG carrying an iCCP chunk.
+about the image centre).
 """
 import argparse
 import math
@@ -18,15 +17,13 @@ import struct
 import zlib
 
 
-def png(path, w, h, rows, channels, depth, icc=None):
+def png(path, w, h, rows, channels, depth):
     ctype = {1: 0, 2: 4, 3: 2, 4: 6}[channels]
     def chunk(tag, data):
         c = struct.pack(">I", len(data)) + tag + data
         return c + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
     raw = b"".join(b"\x00" + r for r in rows)
     out = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, ctype, 0, 0, 0))
-    if icc is not None:
-        out += chunk(b"iCCP", b"test profile\x00\x00" + zlib.compress(icc))
     out += chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
     with open(path, "wb") as f:
         f.write(out)
@@ -60,7 +57,6 @@ def main():
     ap.add_argument("--squares", type=int, default=8)
     ap.add_argument("--rgba", action="store_true")
     ap.add_argument("--depth", type=int, default=8, choices=(8, 16))
-    ap.add_argument("--icc", action="store_true")
     a = ap.parse_args()
     n, k = a.size, a.squares
     os.makedirs(a.outdir, exist_ok=True)
@@ -79,8 +75,7 @@ def main():
             px = (r, g, b, maxv)[:channels]
             row.append(struct.pack(fmt, *px))
         rows.append(b"".join(row))
-    icc = b"ICC-test-profile-" * 8 if a.icc else None
-    png(os.path.join(a.outdir, "chess.png"), n, n, rows, channels, a.depth, icc)
+    png(os.path.join(a.outdir, "chess.png"), n, n, rows, channels, a.depth)
     inset = n / 8
     pts = cage_points(n, inset)
     write_cage(os.path.join(a.outdir, "cage.txt"), pts)

@@ -24,7 +24,10 @@ void cb_image_free(cb_image *img)
     memset(img, 0, sizeof *img);
 }
 
-static size_t sample_bytes(const cb_image *img) { return img->depth == 16 ? 2 : 1; }
+static size_t sample_bytes(const cb_image *img)
+{
+    return img->depth == 16 ? 2 : 1;
+}
 
 /* ---- PNG ---------------------------------------------------------------- */
 
@@ -45,7 +48,10 @@ static void png_error_fn(png_structp png, png_const_charp msg)
     longjmp(io->jb, 1);
 }
 
-static void png_warn_fn(png_structp png, png_const_charp msg) { (void)png, (void)msg; }
+static void png_warn_fn(png_structp png, png_const_charp msg)
+{
+    (void)png, (void)msg;
+}
 
 static void png_read_fn(png_structp png, png_bytep dst, size_t len)
 {
@@ -65,7 +71,8 @@ static cb_result read_png(const void *data, size_t size, const char *name, size_
                           cb_image *out, cb_error *err)
 {
     png_io io = {.data = data, .size = size};
-    png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &io, png_error_fn, png_warn_fn);
+    png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &io, png_error_fn,
+                                             png_warn_fn);
     if (!png) return cbi_fail(err, CB_ERR_NOMEM, name, 0, -1, "out of memory");
     png_infop info = png_create_info_struct(png);
     unsigned char *volatile pixels = NULL;
@@ -81,7 +88,8 @@ static cb_result read_png(const void *data, size_t size, const char *name, size_
         free(rows);
         cb_image_free(out);
         if (code == CB_ERR_LIMIT) return CB_ERR_LIMIT;
-        if (code == CB_ERR_NOMEM) return cbi_fail(err, CB_ERR_NOMEM, name, 0, -1, "out of memory");
+        if (code == CB_ERR_NOMEM)
+            return cbi_fail(err, CB_ERR_NOMEM, name, 0, -1, "out of memory");
         return cbi_fail(err, CB_ERR_PARSE, name, 0, (long long)io.pos, "PNG: %s", io.msg);
     }
     png_set_read_fn(png, &io, png_read_fn);
@@ -122,7 +130,8 @@ static cb_result read_png(const void *data, size_t size, const char *name, size_
         out->icc_size = plen;
     }
     size_t rb = png_get_rowbytes(png, info);
-    if (rb != w * (size_t)out->channels * sample_bytes(out)) png_error(png, "unexpected row size");
+    if (rb != w * (size_t)out->channels * sample_bytes(out))
+        png_error(png, "unexpected row size");
     pixels = cbi_alloc_array(h, rb);
     rows = cbi_alloc_array(h, sizeof *rows);
     if (!pixels || !rows) {
@@ -156,9 +165,13 @@ static void png_write_fn(png_structp png, png_bytep src, size_t len)
     io->out_len += len;
 }
 
-static void png_flush_fn(png_structp png) { (void)png; }
+static void png_flush_fn(png_structp png)
+{
+    (void)png;
+}
 
-cb_result cb_image_write_png_memory(const cb_image *img, void **data, size_t *size, cb_error *err)
+cb_result cb_image_write_png_memory(const cb_image *img, void **data, size_t *size,
+                                    cb_error *err)
 {
     *data = NULL;
     *size = 0;
@@ -167,8 +180,8 @@ cb_result cb_image_write_png_memory(const cb_image *img, void **data, size_t *si
         return cbi_err(err, CB_ERR_INVALID, "PNG: unsupported image (%d channels, %d bit)",
                        img->channels, img->depth);
     png_io io = {0};
-    png_structp png =
-        png_create_write_struct(PNG_LIBPNG_VER_STRING, &io, png_error_fn, png_warn_fn);
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &io, png_error_fn,
+                                              png_warn_fn);
     if (!png) return cbi_err(err, CB_ERR_NOMEM, "out of memory");
     png_infop info = png_create_info_struct(png);
     png_bytep *volatile rows = NULL;
@@ -185,6 +198,9 @@ cb_result cb_image_write_png_memory(const cb_image *img, void **data, size_t *si
     static const int types[5] = {0, PNG_COLOR_TYPE_GRAY, PNG_COLOR_TYPE_GRAY_ALPHA,
                                  PNG_COLOR_TYPE_RGB, PNG_COLOR_TYPE_RGB_ALPHA};
     png_set_write_fn(png, &io, png_write_fn, png_flush_fn);
+    /* A profile libpng finds inconsistent with the image is dropped with a
+     * warning rather than failing the write. */
+    png_set_benign_errors(png, 1);
     png_set_compression_level(png, 3);
     png_set_IHDR(png, info, (png_uint_32)img->width, (png_uint_32)img->height, img->depth,
                  types[img->channels], PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
@@ -223,7 +239,10 @@ static void jpeg_exit_fn(j_common_ptr c)
     longjmp(e->jb, 1);
 }
 
-static void jpeg_quiet_fn(j_common_ptr c, int level) { (void)c, (void)level; }
+static void jpeg_quiet_fn(j_common_ptr c, int level)
+{
+    (void)c, (void)level;
+}
 
 static cb_result read_jpeg(const void *data, size_t size, const char *name, size_t max_pixels,
                            cb_image *out, cb_error *err)
@@ -250,7 +269,8 @@ static cb_result read_jpeg(const void *data, size_t size, const char *name, size
     jpeg_read_header(&cinfo, TRUE);
     if ((double)cinfo.image_width * (double)cinfo.image_height > (double)max_pixels) {
         code = cbi_fail(err, CB_ERR_LIMIT, name, 0, -1,
-                        "JPEG of %u x %u pixels is above the limit of %zu pixels (--max-pixels)",
+                        "JPEG of %u x %u pixels is above the limit of %zu pixels "
+                        "(--max-pixels)",
                         cinfo.image_width, cinfo.image_height, max_pixels);
         longjmp(je.jb, 1);
     }
@@ -349,8 +369,8 @@ static cb_result write_jpeg(const cb_image *img, void **data, size_t *size, cb_e
 
 /* ---- entry points ------------------------------------------------------- */
 
-cb_result cb_image_read_memory(const void *data, size_t size, const char *name, size_t max_pixels,
-                               cb_image *out, cb_error *err)
+cb_result cb_image_read_memory(const void *data, size_t size, const char *name,
+                               size_t max_pixels, cb_image *out, cb_error *err)
 {
     memset(out, 0, sizeof *out);
     if (!name) name = "";

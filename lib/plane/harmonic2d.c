@@ -46,8 +46,10 @@ static cb_result level(const cb_cage2d *c, const cb_grid2d *g, size_t k, cbi_bou
                 if (ci1 >= cg.nx) ci1 = cg.nx - 1;
                 if (cj1 >= cg.ny) cj1 = cg.ny - 1;
                 const double *a = cv + (cj * cg.nx + ci) * k, *b = cv + (cj * cg.nx + ci1) * k;
-                const double *d = cv + (cj1 * cg.nx + ci) * k, *e = cv + (cj1 * cg.nx + ci1) * k;
-                for (size_t q = 0; q < k; q++) vals[id * k + q] = 0.25 * (a[q] + b[q] + d[q] + e[q]);
+                const double *d = cv + (cj1 * cg.nx + ci) * k,
+                             *e = cv + (cj1 * cg.nx + ci1) * k;
+                for (size_t q = 0; q < k; q++)
+                    vals[id * k + q] = 0.25 * (a[q] + b[q] + d[q] + e[q]);
             }
         free(cv);
     } else {
@@ -88,7 +90,8 @@ cb_result cbi_harmonic2d_solve(const cb_cage2d *c, const cb_grid2d *g, size_t k,
                                cb_error *err)
 {
     if (g->nx < 2 || g->ny < 2 || !(g->h > 0))
-        return cbi_err(err, CB_ERR_INVALID, "harmonic grid needs 2 x 2 nodes and a positive step");
+        return cbi_err(err, CB_ERR_INVALID,
+                       "harmonic grid needs 2 x 2 nodes and a positive step");
     return level(c, g, k, bv, ctx, tol > 0 ? tol : 1e-6, vals, err);
 }
 

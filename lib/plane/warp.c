@@ -165,7 +165,8 @@ static unsigned char *cage_mask(const cb_cage2d *c, size_t w, size_t h)
         size_t k = 0;
         for (size_t i = 0, j = c->n - 1; i < c->n; j = i++) {
             const double *a = c->xy + 2 * i, *b = c->xy + 2 * j;
-            if ((a[1] > py) != (b[1] > py)) xs[k++] = a[0] + (py - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+            if ((a[1] > py) != (b[1] > py))
+                xs[k++] = a[0] + (py - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
         }
         for (size_t i = 1; i < k; i++) /* insertion sort: few crossings */
             for (size_t j = i; j > 0 && xs[j - 1] > xs[j]; j--) {
@@ -174,7 +175,8 @@ static unsigned char *cage_mask(const cb_cage2d *c, size_t w, size_t h)
                 xs[j - 1] = t;
             }
         for (size_t i = 0; i + 1 < k; i += 2) {
-            double x0 = ceil(xs[i] - 0.5), x1 = ceil(xs[i + 1] - 0.5); /* centres in [xs_i, xs_i+1) */
+            double x0 = ceil(xs[i] - 0.5),
+                   x1 = ceil(xs[i + 1] - 0.5); /* centres in [xs_i, xs_i+1) */
             if (x0 < 0) x0 = 0;
             if (x1 > (double)w) x1 = (double)w;
             for (double x = x0; x < x1; x++) m[y * w + (size_t)x] = 1;
@@ -211,8 +213,10 @@ static void sample(const cb_image *img, double sx, double sy, double *v)
     y0 = y0 < 0 ? 0 : y0 >= H ? H - 1 : y0;
     y1 = y1 < 0 ? 0 : y1 >= H ? H - 1 : y1;
     size_t c = (size_t)img->channels;
-    size_t i00 = ((size_t)y0 * img->width + (size_t)x0) * c, i10 = ((size_t)y0 * img->width + (size_t)x1) * c;
-    size_t i01 = ((size_t)y1 * img->width + (size_t)x0) * c, i11 = ((size_t)y1 * img->width + (size_t)x1) * c;
+    size_t i00 = ((size_t)y0 * img->width + (size_t)x0) * c,
+           i10 = ((size_t)y0 * img->width + (size_t)x1) * c;
+    size_t i01 = ((size_t)y1 * img->width + (size_t)x0) * c,
+           i11 = ((size_t)y1 * img->width + (size_t)x1) * c;
     double w00 = (1 - a) * (1 - b), w10 = a * (1 - b), w01 = (1 - a) * b, w11 = a * b;
     if (img->depth == 16) {
         const uint16_t *p = img->pixels;
@@ -255,7 +259,8 @@ static void exact_map(const raster *r, const double s[2], double *scratch, doubl
         const double *Q = r->Q;
         for (int q = 0; q < 2; q++)
             f[q] = (1 - a) * (1 - b) * Q[2 * n00 + q] + a * (1 - b) * Q[2 * (n00 + 1) + q] +
-                   (1 - a) * b * Q[2 * (n00 + r->nx) + q] + a * b * Q[2 * (n00 + r->nx + 1) + q];
+                   (1 - a) * b * Q[2 * (n00 + r->nx) + q] +
+                   a * b * Q[2 * (n00 + r->nx + 1) + q];
         return;
     }
     size_t n = r->rest->n;
@@ -313,7 +318,8 @@ static void draw_triangle(const raster *r, const double *pa, const double *pb, c
             double l2 = ((qb[0] - qa[0]) * (cy - qa[1]) - (cx - qa[0]) * (qb[1] - qa[1])) * inv;
             double l0 = 1 - l1 - l2;
             if (l0 < -eps || l1 < -eps || l2 < -eps) continue;
-            double s[2] = {l0 * pa[0] + l1 * pb[0] + l2 * pc[0], l0 * pa[1] + l1 * pb[1] + l2 * pc[1]};
+            double s[2] = {l0 * pa[0] + l1 * pb[0] + l2 * pc[0],
+                           l0 * pa[1] + l1 * pb[1] + l2 * pc[1]};
             if (r->backward) {
                 for (int it = 0; it < 4; it++) {
                     double f[2];
@@ -324,7 +330,8 @@ static void draw_triangle(const raster *r, const double *pa, const double *pb, c
                     if (ex * ex + ey * ey < 1e-8) break;
                 }
             }
-            if (!(s[0] >= 0 && s[1] >= 0 && s[0] < (double)in->width && s[1] < (double)in->height))
+            if (!(s[0] >= 0 && s[1] >= 0 && s[0] < (double)in->width &&
+                  s[1] < (double)in->height))
                 continue;
             if (!r->mask[(size_t)s[1] * in->width + (size_t)s[0]]) continue;
             sample(in, s[0], s[1], v);
@@ -411,7 +418,8 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
     if (stats) memset(stats, 0, sizeof *stats);
     if (rest->n != def->n)
         return cbi_err(err, CB_ERR_MISMATCH,
-                       "the deformed cage has %zu vertices, the rest cage %zu", def->n, rest->n);
+                       "the deformed cage has %zu vertices, the rest cage %zu", def->n,
+                       rest->n);
     if (rest->n < 3) return cbi_err(err, CB_ERR_INVALID, "a 2D cage needs at least 3 vertices");
     if (in->channels < 1 || in->channels > 4 || (in->depth != 8 && in->depth != 16) ||
         !in->width || !in->height || !in->pixels)
@@ -424,7 +432,8 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
         return cbi_err(err, CB_ERR_INVALID, "grid cell of %g pixels: must be in [1, 4096]", g);
     for (size_t i = 0; i < 2 * def->n; i++)
         if (!isfinite(def->xy[i]))
-            return cbi_err(err, CB_ERR_NONFINITE, "deformed cage vertex %zu is not finite", i / 2);
+            return cbi_err(err, CB_ERR_NONFINITE, "deformed cage vertex %zu is not finite",
+                           i / 2);
 
     size_t W = in->width, H = in->height;
     size_t nx = (size_t)ceil((double)W / g) + 1, ny = (size_t)ceil((double)H / g) + 1;
@@ -453,7 +462,8 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
                 lo[k] = fmin(lo[k], rest->xy[2 * i + k]);
                 hi[k] = fmax(hi[k], rest->xy[2 * i + k]);
             }
-        double tol = (o.harmonic_tol > 0 ? o.harmonic_tol : 1e-6) * hypot(hi[0] - lo[0], hi[1] - lo[1]);
+        double tol = (o.harmonic_tol > 0 ? o.harmonic_tol : 1e-6) *
+                     hypot(hi[0] - lo[0], hi[1] - lo[1]);
         cb_grid2d grid = {nx, ny, 0, 0, g};
         /* Displacement form: the undeformed cage moves nothing, exactly. */
         r = cbi_harmonic2d_solve(rest, &grid, 2, displacement, &dc, tol, Q, err);
@@ -464,7 +474,8 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
     if (r) goto done;
     double t1 = cbi_now();
 
-    for (size_t i = 0; i < nn; i++) node_in[i] = (unsigned char)cbi_cage2d_inside(rest, P + 2 * i);
+    for (size_t i = 0; i < nn; i++)
+        node_in[i] = (unsigned char)cbi_cage2d_inside(rest, P + 2 * i);
     for (size_t y = 0; y < H; y++) {
         size_t j = (size_t)((double)y / g);
         for (size_t x = 0; x < W; x++)
@@ -477,7 +488,8 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
     out->depth = in->depth;
     out->channels = o.keep_outside || in_alpha ? in->channels : in->channels + 1;
     size_t bytes_px = (size_t)out->channels * (size_t)(in->depth / 8);
-    out->pixels = o.keep_outside ? cbi_alloc_array(W * H, bytes_px) : cbi_calloc_array(W * H, bytes_px);
+    out->pixels = o.keep_outside ? cbi_alloc_array(W * H, bytes_px)
+                                 : cbi_calloc_array(W * H, bytes_px);
     if (!out->pixels) {
         r = cbi_err(err, CB_ERR_NOMEM, "out of memory (output image)");
         goto done;
@@ -493,9 +505,21 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
         memcpy(out->icc, in->icc, in->icc_size);
         out->icc_size = in->icc_size;
     }
-    ras = (raster){in, out, mask, P, Q, cell_used, nx, ny, in_alpha ? in->channels - 1 : -1,
+    ras = (raster){in,
+                   out,
+                   mask,
+                   P,
+                   Q,
+                   cell_used,
+                   nx,
+                   ny,
+                   in_alpha ? in->channels - 1 : -1,
                    out->channels == 2 || out->channels == 4 ? out->channels - 1 : -1,
-                   o.backward, rest, def, o.method, {0}};
+                   o.backward,
+                   rest,
+                   def,
+                   o.method,
+                   {0}};
     for (int i = 0; i < nthreads; i++) {
         ras.scratch[i] = cbi_alloc_array(2 * rest->n, sizeof(double));
         if (!ras.scratch[i]) {
