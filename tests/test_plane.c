@@ -62,6 +62,14 @@ static void text_json_and_svg_cages_read_the_same_square(void **state)
     }
 }
 
+static void an_svg_element_at_the_very_start_of_the_text_is_read(void **state)
+{
+    /* the attribute scan once looked one byte before the text */
+    cb_cage2d c = read_ok("<path d='M0 0 L10 0 L10 10 Z'/>", CB_CAGE2D_SVG);
+    assert_int_equal(c.n, 3);
+    cb_cage2d_free(&c);
+}
+
 static void bad_cage_files_fail_with_the_line(void **state)
 {
     read_fails("", CB_CAGE2D_TEXT, CB_ERR_TRUNCATED, 1);
@@ -304,6 +312,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(text_json_and_svg_cages_read_the_same_square),
+        cmocka_unit_test(an_svg_element_at_the_very_start_of_the_text_is_read),
         cmocka_unit_test(bad_cage_files_fail_with_the_line),
         cmocka_unit_test(every_truncation_of_a_cage_file_is_read_or_refused_cleanly),
         cmocka_unit_test(validation_flips_clockwise_cages_and_refuses_bad_ones),

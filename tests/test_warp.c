@@ -24,8 +24,8 @@ static cb_image make_image(size_t w, size_t h, int channels, int depth)
             for (int c = 0; c < channels; c++) {
                 size_t i = (y * w + x) * (size_t)channels + (size_t)c;
                 /* a chessboard with gradients */
-                double v = ((x / 8 + y / 8) % 2 ? 0.2 : 0.8) + 0.15 * sin(0.05 * (double)(x + 3 * c)) +
-                           0.02 * (double)c;
+                double v = ((x / 8 + y / 8) % 2 ? 0.2 : 0.8) +
+                           0.15 * sin(0.05 * (double)(x + 3 * c)) + 0.02 * (double)c;
                 if (c == 3 || (channels == 2 && c == 1)) v = 1;
                 if (depth == 16)
                     ((uint16_t *)img.pixels)[i] = (uint16_t)(v * 65535);
@@ -80,7 +80,8 @@ static void png_round_trip_keeps_8_and_16_bit_samples_and_the_profile(void **sta
             assert_int_equal(back.height, 7);
             assert_int_equal(back.channels, ch[k]);
             assert_int_equal(back.depth, d);
-            assert_memory_equal(back.pixels, img.pixels, 19 * 7 * (size_t)ch[k] * (size_t)(d / 8));
+            assert_memory_equal(back.pixels, img.pixels,
+                                19 * 7 * (size_t)ch[k] * (size_t)(d / 8));
             assert_int_equal(back.icc_size, img.icc_size);
             assert_memory_equal(back.icc, img.icc, img.icc_size);
             assert_string_equal(back.icc_name, "test");
@@ -136,7 +137,8 @@ static void images_above_the_pixel_limit_are_refused_from_the_header(void **stat
     cb_error err = {0};
     assert_int_equal(cb_image_write_png_memory(&img, &data, &size, &err), CB_OK);
     cb_image back;
-    assert_int_equal(cb_image_read_memory(data, size, "big.png", 5999, &back, &err), CB_ERR_LIMIT);
+    assert_int_equal(cb_image_read_memory(data, size, "big.png", 5999, &back, &err),
+                     CB_ERR_LIMIT);
     assert_null(back.pixels);
     assert_non_null(strstr(err.message, "100 x 60"));
     assert_int_equal(cb_image_read_memory(data, size, "big.png", 6000, &back, &err), CB_OK);
@@ -185,8 +187,8 @@ static void the_undeformed_cage_gives_the_input_inside_the_cage_for_every_method
                         for (int c = 0; c < 3; c++)
                             if (abs(p[c] - q[c]) > 1)
                                 fail_msg("%s%s: pixel %zu %zu channel %d: %d vs %d",
-                                         cb_method2d_name((cb_method2d)m), bw ? " backward" : "",
-                                         x, y, c, p[c], q[c]);
+                                         cb_method2d_name((cb_method2d)m),
+                                         bw ? " backward" : "", x, y, c, p[c], q[c]);
                         assert_int_equal(q[3], 255);
                     } else if (d > 40) {
                         outside_clear += q[3] == 0;
@@ -209,9 +211,16 @@ static double bilinear(const cb_image *img, double sx, double sy, int c)
     long x0 = (long)fu, y0 = (long)fv;
     const unsigned char *p = img->pixels;
     long W = (long)img->width, H = (long)img->height;
-#define AT(x, y) \
-    p[((size_t)((y) < 0 ? 0 : (y) >= H ? H - 1 : (y)) * img->width + \
-       (size_t)((x) < 0 ? 0 : (x) >= W ? W - 1 : (x))) * (size_t)img->channels + (size_t)c]
+#define AT(x, y)                     \
+    p[((size_t)((y) < 0    ? 0       \
+                : (y) >= H ? H - 1   \
+                           : (y)) *  \
+           img->width +              \
+       (size_t)((x) < 0    ? 0       \
+                : (x) >= W ? W - 1   \
+                           : (x))) * \
+          (size_t)img->channels +    \
+      (size_t)c]
     return (1 - a) * (1 - b) * AT(x0, y0) + a * (1 - b) * AT(x0 + 1, y0) +
            (1 - a) * b * AT(x0, y0 + 1) + a * b * AT(x0 + 1, y0 + 1);
 #undef AT
@@ -248,7 +257,8 @@ static void green_warps_a_similarity_of_the_cage_into_the_similar_image(void **s
                 n += 3;
             }
         double psnr = 10 * log10(255.0 * 255.0 / (se / (double)n));
-        if (psnr < 35) fail_msg("Green similarity%s: PSNR %.1f dB", bw ? " backward" : "", psnr);
+        if (psnr < 35)
+            fail_msg("Green similarity%s: PSNR %.1f dB", bw ? " backward" : "", psnr);
         cb_image_free(&out);
     }
     cb_cage2d_free(&cage);
@@ -287,7 +297,8 @@ static void green_keeps_the_bent_chessboard_squares_closest_to_right_angles(void
         cb_image_free(&out);
     }
     if (!(dev[CB_2D_GREEN] < dev[CB_2D_MVC] && dev[CB_2D_GREEN] < dev[CB_2D_HARMONIC]))
-        fail_msg("angle deviation: mvc %.3f, green %.3f, harmonic %.3f", dev[0], dev[1], dev[2]);
+        fail_msg("angle deviation: mvc %.3f, green %.3f, harmonic %.3f", dev[0], dev[1],
+                 dev[2]);
     cb_cage2d_free(&cage);
     cb_cage2d_free(&def);
     cb_image_free(&img);

@@ -186,7 +186,7 @@ out:
 static int attribute(const char *tag, const char *attr, const char **val, size_t *len)
 {
     size_t al = strlen(attr);
-    const char *p = tag;
+    const char *p = tag + 1; /* past the '<': p[-1] stays inside the text */
     char quote = 0;
     for (; *p && (quote || *p != '>'); p++) {
         if (quote) {

@@ -28,7 +28,7 @@ static void mvc_point(const cb_cage2d *c, const double x[2], double scale, doubl
     for (size_t i = 0; i < n; i++) {
         s[2 * i] = c->xy[2 * i] - x[0];
         s[2 * i + 1] = c->xy[2 * i + 1] - x[1];
-        r[i] = hypot(s[2 * i], s[2 * i + 1]);
+        r[i] = sqrt(s[2 * i] * s[2 * i] + s[2 * i + 1] * s[2 * i + 1]);
         if (r[i] <= 1e-14 * scale) {
             w[i] = 1;
             return;
@@ -87,7 +87,13 @@ static int green_raw(const cb_cage2d *c, const double x[2], double *phi, double 
 {
     size_t n = c->n;
     memset(phi, 0, n * sizeof *phi);
-    memset(psi, 0, n * sizeof *psi);
+    /* psi first holds log |v_i - x|^2, shared by the two edges at v_i */
+    for (size_t i = 0; i < n; i++) {
+        double dx = c->xy[2 * i] - x[0], dy = c->xy[2 * i + 1] - x[1], r2 = dx * dx + dy * dy;
+        if (r2 == 0) return 0;
+        psi[i] = log(r2);
+    }
+    double log0 = psi[0];
     for (size_t j = 0; j < n; j++) {
         size_t k = (j + 1) % n;
         const double *v0 = c->xy + 2 * j, *v1 = c->xy + 2 * k;
@@ -95,13 +101,12 @@ static int green_raw(const cb_cage2d *c, const double x[2], double *phi, double 
         double dx = x[0] - v0[0], dy = x[1] - v0[1];
         double u = (dx * ex + dy * ey) / L, h = (dx * ey - dy * ex) / L;
         double a = -u, b = L - u;
-        double ra = a * a + h * h, rb = b * b + h * h;
-        if (ra == 0 || rb == 0) return 0;
+        double la = psi[j], lb = k ? psi[k] : log0;
         double theta = h == 0 ? (a * b < 0 ? -M_PI : 0) : atan2((b - a) * h, h * h + a * b);
-        double I1 = 0.5 * log(rb / ra);
+        double I1 = 0.5 * (lb - la);
         phi[j] -= (b * theta - h * I1) / (2 * M_PI * L);
         phi[k] -= (h * I1 - a * theta) / (2 * M_PI * L);
-        psi[j] = -(b * log(rb) - a * log(ra) - 2 * L + 2 * h * theta) / (4 * M_PI);
+        psi[j] = -(b * lb - a * la - 2 * L + 2 * h * theta) / (4 * M_PI);
     }
     return 1;
 }

@@ -18,16 +18,19 @@ static cb_result level(const cb_cage2d *c, const cb_grid2d *g, size_t k, cbi_bou
     if (!fixed) return cbi_err(err, CB_ERR_NOMEM, "out of memory (harmonic grid)");
     for (size_t j = 0; j < ny; j++)
         for (size_t i = 0; i < nx; i++) {
-            size_t id = j * nx + i;
             double p[2] = {g->x0 + (double)i * g->h, g->y0 + (double)j * g->h};
             int border = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
-            fixed[id] = border || !cbi_cage2d_inside(c, p);
-            if (fixed[id]) {
-                size_t e;
-                double t;
-                cbi_cage2d_nearest(c, p, &e, &t);
-                bv(ctx, e, t, vals + id * k);
-            }
+            fixed[j * nx + i] = border || !cbi_cage2d_inside(c, p);
+        }
+    for (size_t j = 0; j < ny; j++)
+        for (size_t i = 0; i < nx; i++) {
+            size_t id = j * nx + i, e;
+            if (!fixed[id]) continue;
+            int adj = (i > 0 && !fixed[id - 1]) || (i + 1 < nx && !fixed[id + 1]) ||
+                      (j > 0 && !fixed[id - nx]) || (j + 1 < ny && !fixed[id + nx]);
+            double p[2] = {g->x0 + (double)i * g->h, g->y0 + (double)j * g->h}, t;
+            cbi_cage2d_nearest(c, p, &e, &t);
+            bv(ctx, p, e, t, adj, vals + id * k);
         }
     cb_result r = CB_OK;
     if (nx > 9 && ny > 9) {
@@ -99,7 +102,8 @@ typedef struct hat_ctx {
     size_t n;
 } hat_ctx;
 
-static void hat(const void *ctx, size_t edge, double t, double *out)
+static void hat(const void *ctx, const double p[2], size_t edge, double t, int adjacent,
+                double *out)
 {
     size_t n = ((const hat_ctx *)ctx)->n;
     memset(out, 0, n * sizeof *out);

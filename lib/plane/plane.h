@@ -12,12 +12,14 @@ double cbi_cage2d_nearest(const cb_cage2d *c, const double p[2], size_t *edge, d
  * go either way). */
 int cbi_cage2d_inside(const cb_cage2d *c, const double p[2]);
 
-/* Boundary values of k components at the point of edge `edge` at parameter
- * t (0 at its first vertex). */
-typedef void (*cbi_boundary2d)(const void *ctx, size_t edge, double t, double *out);
+/* Values of k components at a node p outside the cage, whose nearest
+ * boundary point is on edge `edge` at parameter t (0 at its first vertex);
+ * adjacent: the node has a neighbour inside. */
+typedef void (*cbi_boundary2d)(const void *ctx, const double p[2], size_t edge, double t,
+                               int adjacent, double *out);
 
 /* Harmonic interpolation on grid g of k components: nodes outside the cage
- * take the boundary values of their nearest boundary point, the others
+ * take the values bv gives them, the others
  * solve the 5-point Laplace equation (cascadic multigrid, SOR sweeps until
  * the largest update is below tol). vals holds nx * ny * k doubles. */
 cb_result cbi_harmonic2d_solve(const cb_cage2d *c, const cb_grid2d *g, size_t k,

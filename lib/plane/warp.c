@@ -137,12 +137,24 @@ static cb_result map_points(const cb_cage2d *rest, const cb_cage2d *def, cb_meth
 
 typedef struct disp_ctx {
     const cb_cage2d *rest, *def;
+    double *w; /* n scratch doubles */
 } disp_ctx;
 
-static void displacement(const void *ctx, size_t edge, double t, double *out)
+/* Outside nodes next to the inside take the MVC extension of the cage's
+ * displacement (linear precision across the staircase of the grid, so
+ * affine maps stay exact); the others that of their nearest boundary point. */
+static void displacement(const void *ctx, const double p[2], size_t edge, double t,
+                         int adjacent, double *out)
 {
     const disp_ctx *d = ctx;
-    size_t k = (edge + 1) % d->rest->n;
+    size_t n = d->rest->n, k = (edge + 1) % n;
+    if (adjacent && d->w && cb_mvc2d(d->rest, p, 1, d->w, NULL) == CB_OK) {
+        out[0] = out[1] = 0;
+        for (size_t i = 0; i < n; i++)
+            for (int q = 0; q < 2; q++)
+                out[q] += d->w[i] * (d->def->xy[2 * i + q] - d->rest->xy[2 * i + q]);
+        return;
+    }
     for (int q = 0; q < 2; q++)
         out[q] = (1 - t) * (d->def->xy[2 * edge + q] - d->rest->xy[2 * edge + q]) +
                  t * (d->def->xy[2 * k + q] - d->rest->xy[2 * k + q]);
@@ -455,7 +467,11 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
         }
     double t0 = cbi_now();
     if (o.method == CB_2D_HARMONIC) {
-        disp_ctx dc = {rest, def};
+        disp_ctx dc = {rest, def, cbi_alloc_array(rest->n, sizeof(double))};
+        if (!dc.w) {
+            r = cbi_err(err, CB_ERR_NOMEM, "out of memory");
+            goto done;
+        }
         double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
         for (size_t i = 0; i < rest->n; i++)
             for (int k = 0; k < 2; k++) {
@@ -467,6 +483,7 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
         cb_grid2d grid = {nx, ny, 0, 0, g};
         /* Displacement form: the undeformed cage moves nothing, exactly. */
         r = cbi_harmonic2d_solve(rest, &grid, 2, displacement, &dc, tol, Q, err);
+        free(dc.w);
         for (size_t i = 0; !r && i < 2 * nn; i++) Q[i] += P[i];
     } else {
         r = map_points(rest, def, o.method, P, nn, Q, nthreads, err);
