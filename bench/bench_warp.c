@@ -67,7 +67,9 @@ int main(void)
     cb_image img = chess(n, 3);
     cb_cage2d cage = square_cage(64, 448, 4), def;
 
-    printf("identity, %zu x %zu RGB, 16-vertex cage, grid 4 px: largest difference inside the cage\n", n, n);
+    printf("identity, %zu x %zu RGB, 16-vertex cage, grid 4 px: largest difference inside the "
+           "cage\n",
+           n, n);
     printf("  %-9s %-9s %s\n", "method", "mode", "max |out - in| (8-bit levels)");
     for (int m = 0; m < 3; m++)
         for (int bw = 0; bw < 2; bw++) {
@@ -79,7 +81,8 @@ int main(void)
             for (size_t y = 66; y < 446; y++)
                 for (size_t x = 66; x < 446; x++)
                     for (int c = 0; c < 3; c++) {
-                        int d = abs(a[(y * n + x) * 3 + (size_t)c] - b[(y * n + x) * 4 + (size_t)c]);
+                        int d = abs(a[(y * n + x) * 3 + (size_t)c] -
+                                    b[(y * n + x) * 4 + (size_t)c]);
                         if (d > worst) worst = d;
                     }
             printf("  %-9s %-9s %d\n", names[m], bw ? "backward" : "forward", worst);
@@ -93,7 +96,8 @@ int main(void)
         def.xy[2 * i] = c0 + s * (ca * x - sa * y);
         def.xy[2 * i + 1] = c0 + s * (sa * x + ca * y);
     }
-    printf("\nsimilarity (20 deg, scale 0.8): PSNR against a direct resampling, inside the cage\n");
+    printf("\nsimilarity (20 deg, scale 0.8): PSNR against a direct resampling, inside the "
+           "cage\n");
     for (int m = 0; m < 3; m++) {
         cb_warp_options o = {.method = (cb_method2d)m};
         cb_image out;
@@ -130,7 +134,8 @@ int main(void)
         cb_warp_stats st;
         if (cb_warp_image(&img, &cage, &def, &o, &out, &st, NULL)) return 1;
         printf("  %-9s %-12.3f %-12.3f %.3f..%.3f\n", names[m], st.measures.angle_dev_mean,
-               st.measures.angle_dev_max, st.measures.area_ratio_min, st.measures.area_ratio_max);
+               st.measures.angle_dev_max, st.measures.area_ratio_min,
+               st.measures.area_ratio_max);
         cb_image_free(&out);
     }
     cb_cage2d_free(&def);
@@ -147,16 +152,17 @@ int main(void)
         double t = (cage.xy[2 * i] - (double)big / 2) / ((double)big * 3 / 8);
         def.xy[2 * i + 1] += 0.15 * (double)big * (1 - t * t);
     }
-    printf("\nspeed: %zu x %zu RGBA, %zu-vertex cage, grid 4 px, CPU (fp64, all cores)\n", big, big,
-           cage.n);
-    printf("  %-9s %-9s %-12s %-12s %s\n", "method", "mode", "coords (s)", "raster (s)", "total (s)");
+    printf("\nspeed: %zu x %zu RGBA, %zu-vertex cage, grid 4 px, CPU (fp64, all cores)\n", big,
+           big, cage.n);
+    printf("  %-9s %-9s %-12s %-12s %s\n", "method", "mode", "coords (s)", "raster (s)",
+           "total (s)");
     for (int m = 0; m < 3; m++) {
         cb_warp_options o = {.method = (cb_method2d)m};
         cb_image out;
         cb_warp_stats st;
         if (cb_warp_image(&img, &cage, &def, &o, &out, &st, NULL)) return 1;
-        printf("  %-9s %-9s %-12.3f %-12.3f %.3f\n", names[m], "forward", st.coords_s, st.raster_s,
-               st.coords_s + st.raster_s);
+        printf("  %-9s %-9s %-12.3f %-12.3f %.3f\n", names[m], "forward", st.coords_s,
+               st.raster_s, st.coords_s + st.raster_s);
         cb_image_free(&out);
     }
     cb_cage2d_free(&def);

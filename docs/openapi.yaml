@@ -598,6 +598,54 @@ paths:
         "400": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+  /v1/warps:
+    post:
+      operationId: createWarp
+      summary: Warp an image by a 2D cage and its deformed copy (synchronous).
+      description: |
+        One-shot image deformation (the thesis's §3.4; `cagebind warp`).
+        The image is a PNG (8 or 16 bit) or a JPEG (8 bit) in base64; the
+        cages are polygons in the image's pixels (origin at the top-left
+        corner, y down, pixel centres at +0.5). The rest cage must be simple
+        (422 cage-refused, with the reason); one that turns the other way is
+        reversed, the deformed cage with it; a deformed cage with another
+        vertex count is 422. Coordinates (mvc, green or harmonic) are
+        computed at the nodes of a grid of `grid`-pixel cells (default 4) and
+        each moved cell is drawn from its rest cell. The answer is a PNG of
+        the input's size and depth, transparent outside the cage unless
+        keep_outside, with the input's colour profile. An image above 64 Mi
+        pixels is 413 from its header. X-Warp-Cells, X-Warp-Angle-Deviation
+        (mean deviation of the warped cells' corners from 90 degrees) and
+        X-Warp-Area-Ratio (mean area ratio) describe the warped grid.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [image, cage, deformed]
+              properties:
+                image: {type: string, description: the PNG or JPEG file in base64 (RFC 4648)}
+                cage: {$ref: "#/components/schemas/Polygon2D"}
+                deformed: {$ref: "#/components/schemas/Polygon2D"}
+                method: {type: string, enum: [mvc, green, harmonic], default: mvc}
+                grid: {type: number, minimum: 1, maximum: 4096, default: 4}
+                keep_outside: {type: boolean, default: false}
+                backward: {type: boolean, default: false}
+      responses:
+        "200":
+          description: The warped image
+          headers:
+            X-Warp-Cells: {required: true, schema: {type: integer}}
+            X-Warp-Angle-Deviation: {schema: {type: number}}
+            X-Warp-Area-Ratio: {schema: {type: number}}
+          content:
+            image/png: {schema: {type: string, format: binary}}
+        "400": {$ref: "#/components/responses/Problem"}
+        "413": {$ref: "#/components/responses/Problem"}
+        "415": {$ref: "#/components/responses/Problem"}
+        "422": {$ref: "#/components/responses/Problem"}
 components:
   parameters:
     id:
@@ -688,6 +736,11 @@ components:
         application/ply: {schema: {type: string, format: binary}}
         model/stl: {schema: {type: string, format: binary}}
   schemas:
+    Polygon2D:
+      type: array
+      description: the vertices [x, y] of a closed polygon, in order (at most 16384)
+      maxItems: 16384
+      items: {type: array, minItems: 2, maxItems: 2, items: {type: number}}
     ContentId:
       type: string
       pattern: "^sha256:[0-9a-f]{64}$"

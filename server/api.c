@@ -1964,6 +1964,7 @@ static const cbd_route routes[] = {
     {"GET", "/v1/jobs/{id}", h_get_job, 0, 0, NULL},
     {"DELETE", "/v1/jobs/{id}", h_delete_job, 0, 0, NULL},
     {"POST", "/v1/jobs/{id}:cancel", h_cancel_job, 0, 0, NULL},
+    {"POST", "/v1/warps", cbd_h_warp, SIZE_MAX, CBD_ROUTE_OFFLOAD | CBD_ROUTE_JSON, NULL},
 };
 
 const cbd_route *cbd_routes(size_t *n)

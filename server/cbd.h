@@ -461,6 +461,8 @@ typedef struct cbd_route {
 } cbd_route;
 
 const cbd_route *cbd_routes(size_t *n);
+/* POST /v1/warps (warp.c): an image warped by a 2D cage pair. */
+void cbd_h_warp(cbd_request *rq, cbd_reply *rp, cbd_engine *eng);
 
 const char *cbd_query(const cbd_request *rq, const char *key);
 void cbd_reply_header(cbd_reply *rp, const char *name, const char *fmt, ...) CBD_PRINTF(3, 4);
