@@ -152,19 +152,42 @@ int main(void)
         double t = (cage.xy[2 * i] - (double)big / 2) / ((double)big * 3 / 8);
         def.xy[2 * i + 1] += 0.15 * (double)big * (1 - t * t);
     }
-    printf("\nspeed: %zu x %zu RGBA, %zu-vertex cage, grid 4 px, CPU (fp64, all cores)\n", big,
-           big, cage.n);
-    printf("  %-9s %-9s %-12s %-12s %s\n", "method", "mode", "coords (s)", "raster (s)",
+    printf("\nspeed: %zu x %zu RGBA, %zu-vertex cage, grid 4 px, forward; raster on the CPU "
+           "(all cores)\n",
+           big, big, cage.n);
+    printf("  %-9s %-9s %-12s %-12s %s\n", "method", "engine", "coords (s)", "raster (s)",
            "total (s)");
-    for (int m = 0; m < 3; m++) {
-        cb_warp_options o = {.method = (cb_method2d)m};
-        cb_image out;
-        cb_warp_stats st;
-        if (cb_warp_image(&img, &cage, &def, &o, &out, &st, NULL)) return 1;
-        printf("  %-9s %-9s %-12.3f %-12.3f %.3f\n", names[m], "forward", st.coords_s,
-               st.raster_s, st.coords_s + st.raster_s);
-        cb_image_free(&out);
+    cb_cl_engine *e = NULL;
+    cb_error err = {0};
+    if (cb_cl_engine_create(NULL, &e, &err)) {
+        printf("  (no OpenCL engine: %s)\n", err.message);
+        e = NULL;
     }
+    static const char *engines[3] = {"cpu-fp64", "cl-fp32", "cl-fp64"};
+    for (int m = 0; m < 3; m++)
+        for (int k = 0; k < (m == CB_2D_HARMONIC || !e ? 1 : 3); k++) {
+            cb_map2d_cl_ctx ctx = {e, k == 2 ? CB_PREC_FP64 : CB_PREC_FP32};
+            cb_warp_options o = {.method = (cb_method2d)m};
+            if (k) {
+                o.map = cb_map2d_cl_fn;
+                o.map_user = &ctx;
+                /* the first call builds the program: not timed */
+                double one[2] = {(double)big / 2, (double)big / 2}, o2[2];
+                if (cb_map2d_cl(e, ctx.precision, (cb_method2d)m, &cage, &def, one, 1, o2,
+                                &err))
+                    continue;
+            }
+            cb_image out;
+            cb_warp_stats st;
+            if (cb_warp_image(&img, &cage, &def, &o, &out, &st, &err)) {
+                printf("  %-9s %-9s failed: %s\n", names[m], engines[k], err.message);
+                continue;
+            }
+            printf("  %-9s %-9s %-12.3f %-12.3f %.3f\n", names[m], engines[k], st.coords_s,
+                   st.raster_s, st.coords_s + st.raster_s);
+            cb_image_free(&out);
+        }
+    cb_cl_engine_free(e);
     cb_cage2d_free(&def);
     cb_cage2d_free(&cage);
     cb_image_free(&img);

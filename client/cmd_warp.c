@@ -42,13 +42,22 @@ static int parse_size(const char *s, const char *flag, size_t *out)
 int cmd_warp(int argc, char **argv)
 {
     const char *out_path = NULL, *method = "mvc", *grid = NULL, *max_px = NULL;
+    const char *engine_s = "cpu", *prec_s = NULL, *device = NULL;
     int backward = 0, keep = 0, y_up = 0, json = 0, quiet = 0;
     cli_opt opts[] = {
-        {"--output", "-o", 1, &out_path, NULL},   {"--method", NULL, 1, &method, NULL},
-        {"--grid", NULL, 1, &grid, NULL},         {"--max-pixels", NULL, 1, &max_px, NULL},
-        {"--backward", NULL, 0, NULL, &backward}, {"--keep-outside", NULL, 0, NULL, &keep},
-        {"--y-up", NULL, 0, NULL, &y_up},         {"--json", NULL, 0, NULL, &json},
-        {"--quiet", "-q", 0, NULL, &quiet},       {NULL, NULL, 0, NULL, NULL},
+        {"--output", "-o", 1, &out_path, NULL},
+        {"--method", NULL, 1, &method, NULL},
+        {"--grid", NULL, 1, &grid, NULL},
+        {"--max-pixels", NULL, 1, &max_px, NULL},
+        {"--backward", NULL, 0, NULL, &backward},
+        {"--keep-outside", NULL, 0, NULL, &keep},
+        {"--y-up", NULL, 0, NULL, &y_up},
+        {"--json", NULL, 0, NULL, &json},
+        {"--quiet", "-q", 0, NULL, &quiet},
+        {"--engine", NULL, 1, &engine_s, NULL},
+        {"--precision", NULL, 1, &prec_s, NULL},
+        {"--device", NULL, 1, &device, NULL},
+        {NULL, NULL, 0, NULL, NULL},
     };
     cli_args a;
     int rc = cli_parse(argc, argv, opts, &a);
@@ -71,6 +80,13 @@ int cmd_warp(int argc, char **argv)
     size_t maxp = CB_IMAGE_MAX_PIXELS_DEFAULT;
     if (max_px && (rc = parse_size(max_px, "--max-pixels", &maxp))) return rc;
 
+    cli_engine eng;
+    if ((rc = cli_engine_open(&eng, engine_s, prec_s, device))) return rc;
+    cb_map2d_cl_ctx clc = {eng.cl, eng.prec};
+    if (eng.opencl && wo.method != CB_2D_HARMONIC) {
+        wo.map = cb_map2d_cl_fn;
+        wo.map_user = &clc;
+    }
     cb_error err = {0};
     cb_image in = {0}, out = {0};
     cb_cage2d rest = {0}, def = {0};
@@ -78,7 +94,10 @@ int cmd_warp(int argc, char **argv)
     cb_warp_stats st;
     double t0 = cli_now();
     cb_result r = cb_image_read_file(a.pos[0], maxp, &in, &err);
-    if (r) return cli_report_error(&err, r);
+    if (r) {
+        cli_engine_close(&eng);
+        return cli_report_error(&err, r);
+    }
     double t1 = cli_now();
     if ((rc = load_cage(a.pos[1], y_up, (double)in.height, &rest, &rr))) goto done;
     if ((rc = load_cage(a.pos[2], y_up, (double)in.height, &def, NULL))) goto done;
@@ -103,13 +122,13 @@ int cmd_warp(int argc, char **argv)
     double t3 = cli_now();
     const cb_grid2d_measures *ms = &st.measures;
     if (json) {
-        json_t *o = json_pack("{s:s, s:s, s:I, s:I, s:I, s:b, s:{s:I, s:I, s:f}, s:b, s:b}",
-                              "method", cb_method2d_name(wo.method), "output", out_path,
-                              "width", (json_int_t)in.width, "height", (json_int_t)in.height,
-                              "cage_vertices", (json_int_t)rest.n, "cage_flipped", rr.flipped,
-                              "grid", "nx", (json_int_t)st.grid.nx, "ny",
-                              (json_int_t)st.grid.ny, "cell", st.grid.h, "backward", backward,
-                              "keep_outside", keep);
+        json_t *o = json_pack(
+            "{s:s, s:s, s:s, s:I, s:I, s:I, s:b, s:{s:I, s:I, s:f}, s:b, s:b}", "method",
+            cb_method2d_name(wo.method), "engine", wo.map ? eng.name : "cpu-fp64", "output",
+            out_path, "width", (json_int_t)in.width, "height", (json_int_t)in.height,
+            "cage_vertices", (json_int_t)rest.n, "cage_flipped", rr.flipped, "grid", "nx",
+            (json_int_t)st.grid.nx, "ny", (json_int_t)st.grid.ny, "cell", st.grid.h, "backward",
+            backward, "keep_outside", keep);
         json_t *t = json_pack("{s:f, s:f, s:f, s:f, s:f}", "read_s", t1 - t0, "coords_s",
                               st.coords_s, "raster_s", st.raster_s, "write_s", t3 - t2,
                               "total_s", t3 - t0);
@@ -131,9 +150,10 @@ int cmd_warp(int argc, char **argv)
         rc = cli_print_json(json_dumps(o, JSON_INDENT(2) | JSON_SORT_KEYS));
         json_decref(o);
     } else if (!quiet) {
-        printf("warp %s -> %s: %zu x %zu, %s, grid %zu x %zu nodes (cell %g px)%s%s\n",
-               a.pos[0], out_path, in.width, in.height, cb_method2d_name(wo.method), st.grid.nx,
-               st.grid.ny, st.grid.h, backward ? ", backward" : "",
+        printf("warp %s -> %s: %zu x %zu, %s on %s, grid %zu x %zu nodes (cell %g px)%s%s\n",
+               a.pos[0], out_path, in.width, in.height, cb_method2d_name(wo.method),
+               wo.map ? eng.name : "cpu-fp64", st.grid.nx, st.grid.ny, st.grid.h,
+               backward ? ", backward" : "",
                rr.flipped ? ", cages reversed to turn positively" : "");
         printf("  time      read %.3f s, coordinates %.3f s, raster %.3f s, write %.3f s\n",
                t1 - t0, st.coords_s, st.raster_s, t3 - t2);
@@ -144,6 +164,7 @@ int cmd_warp(int argc, char **argv)
                    ms->angle_dev_mean, ms->angle_dev_max);
     }
 done:
+    cli_engine_close(&eng);
     cb_image_free(&in);
     cb_image_free(&out);
     cb_cage2d_free(&rest);

@@ -59,12 +59,14 @@ static const cli_command commands[] = {
     {"warp",
      "  warp IMAGE CAGE DEFORMED_CAGE -o OUT.{png,jpg} [--method mvc|green|harmonic]\n"
      "       [--grid PX] [--backward] [--keep-outside] [--y-up] [--max-pixels N]\n"
+     "       [--engine cpu|opencl] [--precision fp32|fp64] [--device SEL]\n"
      "       [--json] [-q|--quiet]\n"
      "      deform a PNG (8/16 bit) or JPEG by a 2D cage (text, JSON or SVG, in\n"
      "      pixels: origin top-left, y down; --y-up for a y-up drawing) and its\n"
      "      deformed copy: coordinates on a grid of PX-pixel cells (default 4),\n"
      "      cells drawn bilinearly; outside the cage transparent, or kept with\n"
      "      --keep-outside; --backward inverts the exact map per pixel (Newton);\n"
+     "      --engine opencl computes mvc and green on a device (default cpu)\n"
      "      prints the warped grid's area ratios and angle deviations\n",
      NULL, 0},
     {"devices",

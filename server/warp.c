@@ -81,8 +81,8 @@ static int cage_field(cbd_request *rq, cbd_reply *rp, json_t *v, const char *nam
         json_t *x = json_array_get(e, 0), *y = json_array_get(e, 1);
         if (!json_is_array(e) || json_array_size(e) != 2 || !json_is_number(x) ||
             !json_is_number(y)) {
-            cbd_reply_problem(rp, rq, 400, "bad-field", "%s[%zu]: expected an [x, y] pair", name,
-                              i);
+            cbd_reply_problem(rp, rq, 400, "bad-field", "%s[%zu]: expected an [x, y] pair",
+                              name, i);
             return -1;
         }
         c->xy[2 * i] = json_number_value(x);
@@ -117,8 +117,8 @@ void cbd_h_warp(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
                               je.column, je.position, je.text);
         goto cleanup;
     }
-    static const char *const fields[] = {"image",    "cage",         "deformed", "method",
-                                         "grid",     "keep_outside", "backward"};
+    static const char *const fields[] = {"image", "cage",         "deformed", "method",
+                                         "grid",  "keep_outside", "backward"};
     const char *key;
     json_t *val;
     json_object_foreach(root, key, val)
@@ -155,7 +155,8 @@ void cbd_h_warp(cbd_request *rq, cbd_reply *rp, cbd_engine *eng)
     if (jg) {
         double g = json_is_number(jg) ? json_number_value(jg) : NAN;
         if (!(g >= 1 && g <= 4096)) {
-            cbd_reply_problem(rp, rq, 400, "bad-field", "grid: a cell size in pixels in [1, 4096]");
+            cbd_reply_problem(rp, rq, 400, "bad-field",
+                              "grid: a cell size in pixels in [1, 4096]");
             goto cleanup;
         }
         wo.grid = g;

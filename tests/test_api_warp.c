@@ -36,7 +36,9 @@ static char *image_b64(void)
     unsigned char *px = img.pixels;
     for (size_t i = 0; i < 64 * 64; i++)
         for (int c = 0; c < 3; c++)
-            px[3 * i + (size_t)c] = (unsigned char)(((i % 64) / 8 + (i / 64) / 8) % 2 ? 30 + c : 220 - c);
+            px[3 * i + (size_t)c] = (unsigned char)(((i % 64) / 8 + (i / 64) / 8) % 2
+                                                        ? 30 + c
+                                                        : 220 - c);
     void *png;
     size_t len;
     assert_int_equal(cb_image_write_png_memory(&img, &png, &len, NULL), CB_OK);
@@ -48,7 +50,8 @@ static char *image_b64(void)
 
 static resp post_warp(const char *body)
 {
-    return http("POST", "/v1/warps", body, strlen(body), "Content-Type: application/json", NULL);
+    return http("POST", "/v1/warps", body, strlen(body), "Content-Type: application/json",
+                NULL);
 }
 
 static void a_warp_answers_a_png_of_the_image_with_the_grid_measures(void **state)
@@ -98,17 +101,23 @@ static void bad_warp_requests_are_problems_naming_the_field(void **state)
         long status;
         const char *slug;
     } cases[] = {
-        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 9], [9, 0], [0, 9]], \"deformed\": [[0, 0], "
+        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 9], [9, 0], [0, 9]], \"deformed\": [[0, "
+         "0], "
          "[9, 9], [9, 0], [0, 9]]}",
          422, "cage-refused"},
-        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, 0]]}",
+        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, "
+         "0]]}",
          422, "cage-mismatch"},
-        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, 0], "
+        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, "
+         "0], "
          "[0, 9]], \"method\": \"cubic\"}",
          400, "bad-field"},
-        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0]], \"deformed\": []}", 400, "bad-field"},
-        {"{\"image\": \"%s\", \"cage\": [], \"deformed\": [], \"colour\": 1}", 400, "unknown-field"},
-        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, 0], "
+        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0]], \"deformed\": []}", 400,
+         "bad-field"},
+        {"{\"image\": \"%s\", \"cage\": [], \"deformed\": [], \"colour\": 1}", 400,
+         "unknown-field"},
+        {"{\"image\": \"%s\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, "
+         "0], "
          "[0, 9]], \"grid\": 0}",
          400, "bad-field"},
         {"{\"image\": \"%s\"}", 400, "missing-field"},
@@ -124,7 +133,8 @@ static void bad_warp_requests_are_problems_naming_the_field(void **state)
     }
     const char *bodies[] = {
         "{\"image\": \"not base64!\", \"cage\": [], \"deformed\": []}",
-        "{\"image\": \"R0lGODlh\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], [9, "
+        "{\"image\": \"R0lGODlh\", \"cage\": [[0, 0], [9, 0], [0, 9]], \"deformed\": [[0, 0], "
+        "[9, "
         "0], [0, 9]]}",
         "[1, 2]",
         "{\"image\": ",
@@ -149,7 +159,8 @@ int main(void)
         cmocka_unit_test(a_warp_answers_a_png_of_the_image_with_the_grid_measures),
         cmocka_unit_test(bad_warp_requests_are_problems_naming_the_field),
     };
-    int failed = cmocka_run_group_tests_name("api_warp", tests, api_main_setup, api_main_teardown);
+    int failed = cmocka_run_group_tests_name("api_warp", tests, api_main_setup,
+                                             api_main_teardown);
     api_done();
     return failed;
 }

@@ -328,6 +328,91 @@ static void keep_outside_keeps_the_pixels_outside_and_bad_calls_are_refused(void
     cb_image_free(&img);
 }
 
+static void opencl_mvc_and_green_match_the_fp64_reference_in_both_precisions(void **state)
+{
+    cb_cl_engine *e = NULL;
+    cb_error err = {0};
+    if (cb_cl_engine_create(NULL, &e, &err)) fail_msg("OpenCL engine: %s", err.message);
+    cb_cage2d cage = blob_cage(500, 400, 300), def;
+    cb_cage2d_copy(&cage, &def, NULL);
+    for (size_t i = 0; i < def.n; i++) {
+        def.xy[2 * i] += 40 * sin(0.3 * (double)i);
+        def.xy[2 * i + 1] += 0.1 * def.xy[2 * i];
+    }
+    /* a grid over the cage and around it, with nodes on vertices and edges */
+    enum { G = 41 };
+    size_t np = G * G + 2 * cage.n;
+    double *p = malloc(2 * np * sizeof *p), *ref = malloc(2 * np * sizeof *p);
+    double *dev = malloc(2 * np * sizeof *p), *w = malloc(2 * cage.n * sizeof *w);
+    for (size_t j = 0; j < G; j++)
+        for (size_t i = 0; i < G; i++) {
+            p[2 * (j * G + i)] = 100 + 20.0 * (double)i;
+            p[2 * (j * G + i) + 1] = 0 + 20.0 * (double)j;
+        }
+    for (size_t v = 0; v < cage.n; v++) {
+        size_t k = (v + 1) % cage.n, q = G * G + 2 * v;
+        p[2 * q] = cage.xy[2 * v], p[2 * q + 1] = cage.xy[2 * v + 1];
+        p[2 * q + 2] = 0.5 * (cage.xy[2 * v] + cage.xy[2 * k]);
+        p[2 * q + 3] = 0.5 * (cage.xy[2 * v + 1] + cage.xy[2 * k + 1]);
+    }
+    for (int m = 0; m < 2; m++) {
+        for (size_t q = 0; q < np; q++) {
+            if (m == CB_2D_GREEN) {
+                assert_int_equal(cb_green2d(&cage, p + 2 * q, 1, w, w + cage.n, NULL), CB_OK);
+                cb_green2d_apply(&cage, &def, w, w + cage.n, 1, ref + 2 * q, NULL);
+            } else {
+                assert_int_equal(cb_mvc2d(&cage, p + 2 * q, 1, w, NULL), CB_OK);
+                ref[2 * q] = ref[2 * q + 1] = 0;
+                for (size_t v = 0; v < cage.n; v++) {
+                    ref[2 * q] += w[v] * def.xy[2 * v];
+                    ref[2 * q + 1] += w[v] * def.xy[2 * v + 1];
+                }
+            }
+        }
+        for (int prec = 0; prec < 2; prec++) {
+            cb_result r = cb_map2d_cl(e, (cb_precision)prec, (cb_method2d)m, &cage, &def, p, np,
+                                      dev, &err);
+            if (r == CB_ERR_UNSUPPORTED && prec == CB_PREC_FP64) continue;
+            if (r) fail_msg("%s", err.message);
+            double worst = 0;
+            for (size_t q = 0; q < np; q++)
+                worst = fmax(worst,
+                             hypot(dev[2 * q] - ref[2 * q], dev[2 * q + 1] - ref[2 * q + 1]));
+            /* pixels: fp64 to rounding, fp32 well under a hundredth of one */
+            double tol = prec == CB_PREC_FP64 ? 1e-8 : 1e-2;
+            if (worst > tol)
+                fail_msg("%s %s: off by %g px", cb_method2d_name((cb_method2d)m),
+                         prec ? "fp32" : "fp64", worst);
+        }
+    }
+    assert_int_equal(cb_map2d_cl(e, CB_PREC_FP32, CB_2D_HARMONIC, &cage, &def, p, 1, dev, &err),
+                     CB_ERR_UNSUPPORTED);
+    /* the warp on the device equals the warp on the CPU to a level */
+    cb_image img = make_image(96, 80, 3, 8), a, b;
+    cb_cage2d small = blob_cage(48, 40, 30), sdef;
+    cb_cage2d_copy(&small, &sdef, NULL);
+    for (size_t i = 0; i < sdef.n; i++) sdef.xy[2 * i + 1] += 0.05 * sdef.xy[2 * i];
+    cb_map2d_cl_ctx ctx = {e, CB_PREC_FP32};
+    cb_warp_options o = {.method = CB_2D_GREEN};
+    assert_int_equal(cb_warp_image(&img, &small, &sdef, &o, &a, NULL, NULL), CB_OK);
+    o.map = cb_map2d_cl_fn;
+    o.map_user = &ctx;
+    assert_int_equal(cb_warp_image(&img, &small, &sdef, &o, &b, NULL, NULL), CB_OK);
+    size_t off = 0;
+    for (size_t i = 0; i < 96 * 80 * 4; i++)
+        off += abs(((unsigned char *)a.pixels)[i] - ((unsigned char *)b.pixels)[i]) > 1;
+    assert_true(off < 20); /* a few edge pixels may flip */
+    cb_image_free(&a);
+    cb_image_free(&b);
+    cb_image_free(&img);
+    cb_cage2d_free(&small);
+    cb_cage2d_free(&sdef);
+    free(p), free(ref), free(dev), free(w);
+    cb_cage2d_free(&cage);
+    cb_cage2d_free(&def);
+    cb_cl_engine_free(e);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -338,6 +423,7 @@ int main(void)
         cmocka_unit_test(green_warps_a_similarity_of_the_cage_into_the_similar_image),
         cmocka_unit_test(green_keeps_the_bent_chessboard_squares_closest_to_right_angles),
         cmocka_unit_test(keep_outside_keeps_the_pixels_outside_and_bad_calls_are_refused),
+        cmocka_unit_test(opencl_mvc_and_green_match_the_fp64_reference_in_both_precisions),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

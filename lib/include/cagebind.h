@@ -1218,12 +1218,36 @@ typedef enum cb_method2d { CB_2D_MVC = 0, CB_2D_GREEN, CB_2D_HARMONIC } cb_metho
 int cb_method2d_from_name(const char *name);
 const char *cb_method2d_name(cb_method2d m);
 
+/* Moves npts points (2 * npts doubles in, the same out) by coordinates of
+ * the rest cage applied to the deformed one: how the warp computes its grid
+ * on an engine other than the CPU reference. */
+typedef cb_result (*cb_map2d_fn)(void *user, cb_method2d method, const cb_cage2d *rest,
+                                 const cb_cage2d *deformed, const double *pts, size_t npts,
+                                 double *out, cb_error *err);
+
+/* The same on an OpenCL device (kernels/plane.cl; fp32 or fp64), MVC and
+ * Green only (CB_ERR_UNSUPPORTED otherwise): points the kernel finds near a
+ * vertex or an edge are computed by the fp64 reference. */
+cb_result cb_map2d_cl(cb_cl_engine *engine, cb_precision precision, cb_method2d method,
+                      const cb_cage2d *rest, const cb_cage2d *deformed, const double *pts,
+                      size_t npts, double *out, cb_error *err);
+/* cb_map2d_cl as a cb_map2d_fn, its user a cb_map2d_cl_ctx. */
+typedef struct cb_map2d_cl_ctx {
+    cb_cl_engine *engine;
+    cb_precision precision;
+} cb_map2d_cl_ctx;
+cb_result cb_map2d_cl_fn(void *user, cb_method2d method, const cb_cage2d *rest,
+                         const cb_cage2d *deformed, const double *pts, size_t npts, double *out,
+                         cb_error *err);
+
 typedef struct cb_warp_options {
     cb_method2d method;
     double grid;         /* cell size in pixels, default 4 */
     int backward;        /* per output pixel, Newton inversion of the grid map */
     int keep_outside;    /* pixels outside the cage kept; otherwise transparent */
     double harmonic_tol; /* default 1e-6 */
+    cb_map2d_fn map;     /* mvc and green on another engine; NULL: the CPU */
+    void *map_user;
 } cb_warp_options;
 
 /* The warped grid against the rest grid (thesis ch. 5 in the plane): over

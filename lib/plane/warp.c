@@ -485,6 +485,8 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
         r = cbi_harmonic2d_solve(rest, &grid, 2, displacement, &dc, tol, Q, err);
         free(dc.w);
         for (size_t i = 0; !r && i < 2 * nn; i++) Q[i] += P[i];
+    } else if (o.map) {
+        r = o.map(o.map_user, o.method, rest, def, P, nn, Q, err);
     } else {
         r = map_points(rest, def, o.method, P, nn, Q, nthreads, err);
     }
