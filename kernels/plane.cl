@@ -76,7 +76,8 @@ __kernel void cb_map2d(uint method, uint n, __global const REAL *rest, __global 
         /* Outside, the extension is that of the nearest edge: where two
          * edges are about as near (a vertex's region, the medial axis) the
          * host decides, so that both engines pick the same one. */
-        if (!(crossings & 1) && (nu <= 0 || nu >= nl || d2 - dmin <= (REAL)1e-4 * dmin)) bad = 1;
+        if (!(crossings & 1) && (nu <= 0 || nu >= nl || d2 - dmin <= (REAL)1e-4 * dmin))
+            bad = 1;
         if (!(crossings & 1)) {
             uint nk = nj + 1 == n ? 0 : nj + 1;
             REAL al = nu / nl;

@@ -63,14 +63,16 @@ cb_result cb_map2d_cl(cb_cl_engine *e, cb_precision prec, cb_method2d method,
             tmp[2 * j + (size_t)q] = rest->xy[2 * j + (size_t)q] - c[q];
             tmp[2 * n + 2 * j + (size_t)q] = def->xy[2 * j + (size_t)q] - c[q];
         }
-        double rx = rest->xy[2 * kk] - rest->xy[2 * j], ry = rest->xy[2 * kk + 1] - rest->xy[2 * j + 1];
-        double dx = def->xy[2 * kk] - def->xy[2 * j], dy = def->xy[2 * kk + 1] - def->xy[2 * j + 1];
+        double rx = rest->xy[2 * kk] - rest->xy[2 * j],
+               ry = rest->xy[2 * kk + 1] - rest->xy[2 * j + 1];
+        double dx = def->xy[2 * kk] - def->xy[2 * j],
+               dy = def->xy[2 * kk + 1] - def->xy[2 * j + 1];
         double lr = hypot(rx, ry);
         tmp[4 * n + 2 * j] = dy / lr;
         tmp[4 * n + 2 * j + 1] = -dx / lr;
     }
     for (size_t i = 0; i < nh; i++) {
-        double v = i < 6 * n ? tmp[i]
+        double v = i < 6 * n          ? tmp[i]
                    : i < 6 * n + npts ? pts[2 * (i - 6 * n)] - c[0]
                                       : pts[2 * (i - 6 * n - npts) + 1] - c[1];
         if (prec == CB_PREC_FP64)
@@ -80,11 +82,13 @@ cb_result cb_map2d_cl(cb_cl_engine *e, cb_precision prec, cb_method2d method,
     }
     free(tmp);
     cl_int st;
-    const size_t sz[7] = {2 * n * rs, 2 * n * rs, 2 * n * rs, npts * rs, npts * rs, npts * rs, npts * rs};
+    const size_t sz[7] = {2 * n * rs, 2 * n * rs, 2 * n * rs, npts * rs,
+                          npts * rs,  npts * rs,  npts * rs};
     const size_t off[5] = {0, 2 * n * rs, 4 * n * rs, 6 * n * rs, (6 * n + npts) * rs};
     for (int i = 0; i < 7; i++) {
-        b[i] = clCreateBuffer(e->ctx, i < 5 ? CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR : CL_MEM_WRITE_ONLY,
-                              sz[i], i < 5 ? (char *)host + off[i] : NULL, &st);
+        b[i] = clCreateBuffer(
+            e->ctx, i < 5 ? CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR : CL_MEM_WRITE_ONLY, sz[i],
+            i < 5 ? (char *)host + off[i] : NULL, &st);
         CB_CL_ST(st, "clCreateBuffer");
     }
     cl_mem bflag = clCreateBuffer(e->ctx, CL_MEM_WRITE_ONLY, npts, NULL, &st);

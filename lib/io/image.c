@@ -15,15 +15,6 @@
 #include <jpeglib.h>
 #include <png.h>
 
-void cb_image_free(cb_image *img)
-{
-    if (!img) return;
-    free(img->pixels);
-    free(img->icc);
-    free(img->icc_name);
-    memset(img, 0, sizeof *img);
-}
-
 static size_t sample_bytes(const cb_image *img)
 {
     return img->depth == 16 ? 2 : 1;

@@ -13,6 +13,15 @@
 #include <string.h>
 #include <unistd.h>
 
+void cb_image_free(cb_image *img)
+{
+    if (!img) return;
+    free(img->pixels);
+    free(img->icc);
+    free(img->icc_name);
+    memset(img, 0, sizeof *img);
+}
+
 int cb_method2d_from_name(const char *name)
 {
     if (strcmp(name, "mvc") == 0) return CB_2D_MVC;
