@@ -474,6 +474,11 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
             P[2 * (j * nx + i)] = (double)i * g;
             P[2 * (j * nx + i) + 1] = (double)j * g;
         }
+    for (size_t y = 0; y < H; y++) {
+        size_t j = (size_t)((double)y / g);
+        for (size_t x = 0; x < W; x++)
+            if (mask[y * W + x]) cell_used[j * (nx - 1) + (size_t)((double)x / g)] = 1;
+    }
     double t0 = cbi_now();
     if (o.method == CB_2D_HARMONIC) {
         disp_ctx dc = {rest, def, cbi_alloc_array(rest->n, sizeof(double))};
@@ -494,21 +499,43 @@ cb_result cb_warp_image(const cb_image *in, const cb_cage2d *rest, const cb_cage
         r = cbi_harmonic2d_solve(rest, &grid, 2, displacement, &dc, tol, Q, err);
         free(dc.w);
         for (size_t i = 0; !r && i < 2 * nn; i++) Q[i] += P[i];
-    } else if (o.map) {
-        r = o.map(o.map_user, o.method, rest, def, P, nn, Q, err);
     } else {
-        r = map_points(rest, def, o.method, P, nn, Q, nthreads, err);
+        /* Only the corners of cells that draw something: node_in marks
+         * them for now, the rest stay where they are. */
+        size_t m = 0;
+        memset(node_in, 0, nn);
+        for (size_t j = 0; j + 1 < ny; j++)
+            for (size_t i = 0; i + 1 < nx; i++)
+                if (cell_used[j * (nx - 1) + i]) {
+                    size_t a = j * nx + i;
+                    node_in[a] = node_in[a + 1] = node_in[a + nx] = node_in[a + nx + 1] = 1;
+                }
+        for (size_t i = 0; i < nn; i++)
+            if (node_in[i]) {
+                Q[2 * m] = P[2 * i];
+                Q[2 * m + 1] = P[2 * i + 1];
+                m++;
+            }
+        double *moved = cbi_alloc_array(2 * (m ? m : 1), sizeof *moved);
+        if (!moved) {
+            r = cbi_err(err, CB_ERR_NOMEM, "out of memory (warp grid)");
+            goto done;
+        }
+        if (o.map)
+            r = o.map(o.map_user, o.method, rest, def, Q, m, moved, err);
+        else
+            r = map_points(rest, def, o.method, Q, m, moved, nthreads, err);
+        for (size_t i = 0, k = 0; i < nn; i++) {
+            const double *src = node_in[i] ? moved + 2 * k++ : P + 2 * i;
+            Q[2 * i] = src[0];
+            Q[2 * i + 1] = src[1];
+        }
+        free(moved);
     }
     if (r) goto done;
     double t1 = cbi_now();
-
     for (size_t i = 0; i < nn; i++)
         node_in[i] = (unsigned char)cbi_cage2d_inside(rest, P + 2 * i);
-    for (size_t y = 0; y < H; y++) {
-        size_t j = (size_t)((double)y / g);
-        for (size_t x = 0; x < W; x++)
-            if (mask[y * W + x]) cell_used[j * (nx - 1) + (size_t)((double)x / g)] = 1;
-    }
 
     int in_alpha = in->channels == 2 || in->channels == 4;
     out->width = W;
