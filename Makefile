@@ -194,13 +194,15 @@ sanitize:
 
 # ThreadSanitizer: the API tests (the daemon's request and job threads), the
 # harmonic tests (the CPU solver's worker threads), the winding tests
-# (threaded classification) and the OpenCL and imvc tests (PoCL's threads).
+# (threaded classification), the OpenCL and imvc tests (PoCL's threads) and
+# the warp tests (its coordinate and raster threads).
 # Suppressions for PoCL, its LLVM and OpenBLAS only: tests/tsan.supp. OpenBLAS runs on one
 # thread: its pool hands buffers to its workers through spin-waits in code
 # TSan does not instrument, so every threaded BLAS call would be reported
 # as a race on our buffers (dscal_k against the caller's memset).
 TSAN_TESTS := $(filter build/tsan/tests/test_api% build/tsan/tests/test_harmonic \
-                build/tsan/tests/test_winding build/tsan/tests/test_cl build/tsan/tests/test_imvc,\
+                build/tsan/tests/test_winding build/tsan/tests/test_cl build/tsan/tests/test_imvc \
+                build/tsan/tests/test_warp,\
                 $(TEST_SRC:tests/%.c=build/tsan/tests/%))
 tsan:
 	@$(MAKE) --no-print-directory config=tsan $(TSAN_TESTS)
