@@ -20,6 +20,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential make pkg-config
   libmicrohttpd-dev libjansson-dev libcurl4-openssl-dev libssl-dev
+  libpng-dev libjpeg62-turbo-dev
   libsqlite3-dev libzstd-dev zlib1g-dev
   opencl-headers ocl-icd-opencl-dev ocl-icd-libopencl1 pocl-opencl-icd clinfo
   libopenblas-dev libclblast-dev
@@ -36,7 +37,7 @@ PACKAGES=(
 # host. scripts/docker-test.sh runs the image's binaries on exactly these.
 RUNTIME_PACKAGES=(
   libmicrohttpd12 libjansson4 libcurl4 libssl3 libsqlite3-0 libzstd1 zlib1g
-  ocl-icd-libopencl1 pocl-opencl-icd libopenblas0 clinfo
+  ocl-icd-libopencl1 pocl-opencl-icd libopenblas0 clinfo libpng16-16 libjpeg62-turbo
   curl ca-certificates
 )
 
