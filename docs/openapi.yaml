@@ -824,7 +824,7 @@ paths:
               additionalProperties: false
               required: [image, cage, deformed]
               properties:
-                image: {type: string, description: the PNG or JPEG file in base64 (RFC 4648)}
+                image: {type: string, format: byte, pattern: "^[A-Za-z0-9+/]*={0,2}$", description: the PNG or JPEG file in base64 (RFC 4648)}
                 cage: {$ref: "#/components/schemas/Polygon2D"}
                 deformed: {$ref: "#/components/schemas/Polygon2D"}
                 method: {type: string, enum: [mvc, green, harmonic], default: mvc}
@@ -1012,7 +1012,7 @@ components:
       properties:
         id: {$ref: "#/components/schemas/ContentId"}
         kind: {type: string, enum: [mesh, cage]}
-        format: {type: string, enum: [obj, "off", ply, stl]}
+        format: {type: string, enum: [obj, "off", ply, stl, gltf, glb]}
         content_type: {type: string}
         bytes: {type: integer, minimum: 1}
         vertices: {type: integer, minimum: 1}
