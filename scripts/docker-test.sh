@@ -308,7 +308,10 @@ check "SIGTERM stops it within 10 s, exit status 0 (got $rc)" sh -c "[ $stopped 
 # --tokens, a token made by the image's `token add` opens the API and no
 # token gets 401; with one that has not, the start is refused.
 tokens=/var/lib/cagebind/tokens
-if in_image /usr/local/bin/cagebindd --help | grep -qE -- '^ +--tokens '; then
+# The help is read whole first: grep -q stops at the first match, and under
+# pipefail the writer's SIGPIPE would fail the test.
+help=$(in_image /usr/local/bin/cagebindd --help 2>&1)
+if grep -qE -- '^ +--tokens ' <<<"$help"; then
     out=$(in_image "${as_user[@]}" "${entry[@]}" token add --tokens "$tokens" ci --role admin 2>>"$work/daemon.log")
     tok=$(printf '%s\n' "$out" | awk 'NF {t = $NF} END {print t}')
     if [ -n "$tok" ] && start_image_daemon CAGEBIND_TOKENS="$tokens"; then
