@@ -813,7 +813,7 @@ components:
         tolerance: {type: number, minimum: 1.0e-12, maximum: 0.1, default: 1.0e-6, description: relative residual at which the solve stops}
         solver: {type: string, enum: [multigrid, cg, jacobi], default: multigrid}
         boundary: {type: string, enum: [hat, linear], default: hat}
-        correction: {type: string, enum: [none, exact], default: none}
+        correction: {type: string, enum: [none, exact], default: exact}
     ImvcParams:
       type: object
       additionalProperties: false

@@ -35,9 +35,20 @@ check "the U cage is a valid cage" test $? -eq 0
     echo "v 1.5 3.5 0.5"
 } >"$T/pts.obj"
 
-"$CB" bind "$T/pts.obj" "$T/u.obj" --method harmonic --resolution 32 --engine cpu --dtype f64 -o "$T/h.npy" --json >"$T/hr.json" 2>"$T/err"
+"$CB" bind "$T/pts.obj" "$T/u.obj" --method harmonic --resolution 32 --engine cpu --dtype f64 -o "$T/hd.npy" --json >"$T/hd.json" 2>"$T/err"
+check "bind harmonic with the defaults succeeds" test $? -eq 0
+py "harmonic with the defaults reproduces the rest pose to round-off, with small negative weights at most" "
+import json, numpy as np
+w = np.load('$T/hd.npy')
+V = np.array([l.split()[1:] for l in open('$T/u.obj') if l.startswith('v ')], float)
+P = np.array([l.split()[1:] for l in open('$T/pts.obj') if l.startswith('v ')], float)
+assert np.abs(w @ V - P).max() < 1e-12, np.abs(w @ V - P).max()
+assert abs(w.sum(1) - 1).max() < 1e-12 and w.min() > -1e-3, w.min()
+q = json.load(open('$T/hd.json'))['quality']; assert q['min_weight'] == w.min(), q
+"
+"$CB" bind "$T/pts.obj" "$T/u.obj" --method harmonic --resolution 32 --correction none --engine cpu --dtype f64 -o "$T/h.npy" --json >"$T/hr.json" 2>"$T/err"
 check "bind harmonic succeeds" test $? -eq 0
-py "harmonic weights sum to one, are non-negative, and the sidecar records the grid parameters" "
+py "harmonic weights without the correction sum to one, are non-negative, and the sidecar records the grid parameters" "
 import json, numpy as np
 w = np.load('$T/h.npy'); assert w.shape[0] == 13, w.shape
 assert abs(w.sum(1) - 1).max() < 1e-12 and w.min() > -1e-6, (w.sum(1), w.min())

@@ -294,6 +294,38 @@ static void exact_correction_restores_both_identities(void **state)
     cb_mesh_free(&cage);
 }
 
+static void the_default_binding_reproduces_the_rest_pose_to_round_off(void **state)
+{
+    /* The registry's defaults (what the CLI and the daemon bind with) end
+     * with the exact correction: the model does not move at rest. */
+    (void)state;
+    for (int c = 0; c < 2; c++) {
+        cb_mesh cage = {0};
+        assert_int_equal(c ? fx_ushape(&cage) : fx_star_cage(&cage, 1, 5), CB_OK);
+        const size_t n = 300;
+        double *pts = inside_points(&cage, n, 0.0, 31 + (unsigned)c);
+        cb_method_params p;
+        cb_error e;
+        assert_int_equal(cb_method_params_init(&p, CB_METHOD_HARMONIC, &e), CB_OK);
+        assert_int_equal(cb_method_param_set(&p, "--resolution", "32", &e), CB_OK);
+        cb_weights w;
+        assert_int_equal(cb_bind_method(&cage, pts, n, &p, NULL, &w, NULL, &e), CB_OK);
+        cb_quality q64, q32;
+        assert_int_equal(cb_quality_compute(&w, &cage, pts, n, &q64, &e), CB_OK);
+        assert_int_equal(cb_weights_convert(&w, CB_DTYPE_F32, &e), CB_OK);
+        assert_int_equal(cb_quality_compute(&w, &cage, pts, n, &q32, &e), CB_OK);
+        print_message("default rest pose: fp64 %.3g, fp32 %.3g (mean, relative), min w %.3g\n",
+                      q64.err_mean_rel, q32.err_mean_rel, q32.min_weight);
+        assert_true(q64.err_mean_rel <= 1e-12);
+        assert_true(q32.err_mean_rel <= 1e-7);
+        assert_true(q64.pou_max <= 1e-12);
+        assert_true(q32.min_weight >= -1e-3);
+        cb_weights_free(&w);
+        free(pts);
+        cb_mesh_free(&cage);
+    }
+}
+
 static void points_outside_the_cage_get_nearest_hat_values(void **state)
 {
     cb_mesh cage = {0};
@@ -449,6 +481,7 @@ int main(void)
         cmocka_unit_test(solvers_agree_and_the_thesis_criterion_stops_too_early),
         cmocka_unit_test(linear_boundary_values_give_linear_precision_to_solver_tolerance),
         cmocka_unit_test(exact_correction_restores_both_identities),
+        cmocka_unit_test(the_default_binding_reproduces_the_rest_pose_to_round_off),
         cmocka_unit_test(points_outside_the_cage_get_nearest_hat_values),
         cmocka_unit_test(bad_arguments_are_refused_with_clear_errors),
         cmocka_unit_test(cpu_threads_give_the_weights_of_one_thread),

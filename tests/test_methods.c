@@ -41,7 +41,7 @@ static const struct {
      "sha256:9f10542ebb8dd4c2344355f794d34fec17ba5a0ec7984f40c18ec8c77ea30454"},
     {"green", "{\"tol_rel\":3e-10}", "fp64", "{\"tol_rel\":3e-10}",
      "sha256:8ea8abb79684b0b1a4e0aebe8738f8d161b7842b333a976851e436778a3f2b1c"},
-    {"harmonic", "{}", "fp64",
+    {"harmonic", "{\"correction\":\"none\"}", "fp64",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":9.9999999999999995e-7}",
      "sha256:c32bb5f8e7a35f504f98723596f4c0643deb69c35df78a7a07ef48f71530cc47"},
@@ -52,15 +52,16 @@ static const struct {
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":9.9999999999999995e-7}",
      "sha256:c32bb5f8e7a35f504f98723596f4c0643deb69c35df78a7a07ef48f71530cc47"},
-    {"harmonic", "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\"}", "fp32",
+    {"harmonic",
+     "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\",\"correction\":\"none\"}", "fp32",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":32,\"solver\":\"cg\","
      "\"tolerance\":1e-8}",
      "sha256:4f9f77c3951b61eb2e2563b6b1cf2ea1e6e3470ef00a80355b42f8126488f60d"},
-    {"harmonic", "{\"tolerance\":1e-12}", "fp64",
+    {"harmonic", "{\"tolerance\":1e-12,\"correction\":\"none\"}", "fp64",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":9.9999999999999998e-13}",
      "sha256:542a14a1fa6a60cc33c327e577c03fae49520c9118df4a44f1ce6183f527b902"},
-    {"harmonic", "{\"tolerance\":0.1}", "fp64",
+    {"harmonic", "{\"tolerance\":0.1,\"correction\":\"none\"}", "fp64",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":0.10000000000000001}",
      "sha256:24730bd914396cd7dec2fab00735bcd2674e5d2a08db8cfe066444424718be94"},
@@ -193,6 +194,7 @@ static void flags_parse_with_the_registry_ranges(void **state)
     assert_int_equal(cb_method_param_set(&p, "--resolution", "32", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--tolerance", "1e-8", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--solver", "cg", &err), CB_OK);
+    assert_int_equal(cb_method_param_set(&p, "--correction", "none", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--resolution", "8", &err), CB_ERR_INVALID);
     assert_string_equal(err.message, "--resolution must be an integer in 16..256, not '8'");
     assert_int_equal(cb_method_param_set(&p, "--resolution", "32.5", &err), CB_ERR_INVALID);
@@ -212,7 +214,8 @@ static void flags_parse_with_the_registry_ranges(void **state)
     assert_string_equal(c, pinned[7].canonical);
     free(c);
     c = cb_method_params_json(&p, CB_PARAMS_GIVEN);
-    assert_string_equal(c, "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\"}");
+    assert_string_equal(c, "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\","
+                           "\"correction\":\"none\"}");
     free(c);
     c = cb_method_params_json(&p, CB_PARAMS_SIDECAR);
     assert_string_equal(c, "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\","
@@ -373,7 +376,8 @@ static void bind_method_gives_the_weights_of_each_method_s_own_function(void **s
         assert_int_equal(rep.method, ms->method);
         cb_result r;
         if (ms->method == CB_METHOD_HARMONIC) {
-            cb_harmonic_options o = {.resolution = 16};
+            /* the registry's defaults: the exact correction */
+            cb_harmonic_options o = {.resolution = 16, .exact_correction = 1};
             cb_harmonic_report hr;
             r = cb_bind_harmonic(&cage, pts, 3, &o, &b, &hr, &err);
             assert_int_equal(hr.iterations, rep.harmonic.iterations);

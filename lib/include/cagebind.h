@@ -704,7 +704,10 @@ typedef struct cb_harmonic_options {
     size_t max_memory;       /* bytes, default 2 GiB; CB_ERR_LIMIT above */
     int exact_correction;    /* nonzero: smallest weighted change restoring
                                 sum w = 1 and sum w v = p
-                                (docs/REFERENCES.md, T1) */
+                                (docs/REFERENCES.md, T1). The method
+                                registry's default (cb_method_params_init:
+                                the CLI, the daemon) is 1; a zeroed struct
+                                keeps the grid values (0) */
     cb_cl_engine *cl_engine; /* run the multigrid or Jacobi
                                 solve on that OpenCL device (kernels/harmonic.cl,
                                 fp32 grid values; report on_device = 1); CG has

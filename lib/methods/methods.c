@@ -56,8 +56,9 @@ static const param_row harmonic_params[] = {
     {{"boundary", "--boundary", CB_PARAM_CHOICE, 0, 0, 0, 0, 0, {"hat", "linear", NULL},
       "one of hat, linear", "boundary cell values: hat functions, or linearly precise", 0},
      HARM(linear_boundary), CB_FIELD_INT},
-    {{"correction", "--correction", CB_PARAM_CHOICE, 0, 0, 0, 0, 0, {"none", "exact", NULL},
-      "one of none, exact", "exact: smallest change restoring linear precision", 0},
+    /* exact by default: the default binding reproduces the rest pose */
+    {{"correction", "--correction", CB_PARAM_CHOICE, 1, 0, 0, 0, 0, {"none", "exact", NULL},
+      "one of none, exact", "exact (default): smallest change restoring linear precision", 0},
      HARM(exact_correction), CB_FIELD_INT},
     SPARSE,
 };

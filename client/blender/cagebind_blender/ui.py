@@ -36,7 +36,7 @@ class CagebindObject(bpy.types.PropertyGroup):
                             description="Grid cells along the cage's longest side")
     solver: EnumProperty(name="Solver", default="multigrid", items=[
         ("multigrid", "Multigrid", ""), ("cg", "Conjugate gradients", ""), ("jacobi", "Jacobi", "")])
-    harmonic_correction: EnumProperty(name="Correction", default="none", items=[
+    harmonic_correction: EnumProperty(name="Correction", default="exact", items=[
         ("none", "None", ""), ("exact", "Exact", "Restore linear precision")])
     distance: EnumProperty(name="Distance", default="edges", items=[
         ("edges", "Edges", "Along the cage's edges"), ("surface", "Surface", "Through its faces")])
