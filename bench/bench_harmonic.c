@@ -40,7 +40,7 @@ static int run(const cb_mesh *cage, const cb_mesh *model, int res, cb_harmonic_s
                              .solver = s,
                              .max_iterations = max_it,
                              .tolerance = tol,
-                             .linear_boundary = lin,
+                             .boundary = (cb_harmonic_boundary)lin,
                              .cl_engine = eng};
     cb_weights w;
     cb_error e;

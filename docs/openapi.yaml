@@ -812,7 +812,7 @@ components:
         resolution: {type: integer, minimum: 16, maximum: 256, default: 64, description: grid cells along the cage's longest side}
         tolerance: {type: number, minimum: 1.0e-12, maximum: 0.1, default: 1.0e-6, description: relative residual at which the solve stops}
         solver: {type: string, enum: [multigrid, cg, jacobi], default: multigrid}
-        boundary: {type: string, enum: [hat, linear], default: hat}
+        boundary: {type: string, enum: [hat, linear, subcell], default: subcell}
         correction: {type: string, enum: [none, exact], default: exact}
     ImvcParams:
       type: object

@@ -36,18 +36,20 @@ static float harm_hsum(float16 v)
 
 /* Gauss-Seidel half sweep over unknowns [first, first + count) (one
  * colour: they are not each other's neighbours), over-relaxed by omega.
- * has_f: add f (coarse levels). maxc (when want_max): per work-item largest
- * change. */
+ * has_f: add f (coarse levels); has_diag: divide by diag (a sub-cell
+ * boundary's level 0) instead of 6. maxc (when want_max): per work-item
+ * largest change. */
 __kernel void harm_smooth(__global float *u, __global const float *f, int has_f,
                           __global const int *nb, uint first, uint count, uint cp16,
-                          float omega, int want_max, __global float *maxc)
+                          float omega, int want_max, __global float *maxc,
+                          __global const float *diag, int has_diag)
 {
     size_t k = get_global_id(0), j = get_global_id(1);
     if (j >= count) return;
     size_t cp = (size_t)cp16 * 16, k16 = k * 16, i = first + j;
     float16 s = harm_nsum(u, nb, i, cp, k16);
     if (has_f) s += vload16(0, f + i * cp + k16);
-    s *= (1.0f / 6.0f);
+    s *= has_diag ? 1.0f / diag[i] : (1.0f / 6.0f);
     if (omega != 1.0f || want_max) {
         float16 old = vload16(0, u + i * cp + k16);
         if (omega != 1.0f) s = old + omega * (s - old);
@@ -56,18 +58,19 @@ __kernel void harm_smooth(__global float *u, __global const float *f, int has_f,
     vstore16(s, 0, u + i * cp + k16);
 }
 
-/* Residual f + sum(neighbours) - 6 u of unknowns first + [0, count)
- * (has_f: coarse levels); store_r: into r[0, count); want_part: per
- * work-item squared sums. */
+/* Residual f + sum(neighbours) - diag u of unknowns first + [0, count)
+ * (has_f: coarse levels; diag 6 without has_diag); store_r: into r[0,
+ * count); want_part: per work-item squared sums. */
 __kernel void harm_resid(__global const float *u, __global const float *f, int has_f,
                          __global const int *nb, uint first, uint count, uint cp16, int store_r,
-                         __global float *r, int want_part, __global float *part)
+                         __global float *r, int want_part, __global float *part,
+                         __global const float *diag, int has_diag)
 {
     size_t k = get_global_id(0), j = get_global_id(1);
     if (j >= count) return;
     size_t i = first + j;
     size_t cp = (size_t)cp16 * 16, k16 = k * 16;
-    float16 v = harm_nsum(u, nb, i, cp, k16) - 6.0f * HARM_LOAD(i);
+    float16 v = harm_nsum(u, nb, i, cp, k16) - (has_diag ? diag[i] : 6.0f) * HARM_LOAD(i);
     if (has_f) v += vload16(0, f + i * cp + k16);
     if (store_r) vstore16(v, 0, r + j * cp + k16);
     if (want_part) part[j * cp16 + k] = harm_hsum(v * v);
@@ -110,18 +113,21 @@ __kernel void harm_prolong(__global float *uf, __global const int *pro,
     vstore16(acc, 0, uf + i * cp + k16);
 }
 
-/* Plain Jacobi sweep un = mean of neighbours in u; per work-item largest
- * change and squared change. */
+/* Plain Jacobi sweep un = sum of neighbours / diag (6 without has_diag) in
+ * u; per work-item largest change and squared change (times diag with
+ * has_diag: the residual). */
 __kernel void harm_jacobi(__global const float *u, __global float *un, __global const int *nb,
-                          uint count, uint cp16, __global float *maxc, __global float *d2)
+                          uint count, uint cp16, __global float *maxc, __global float *d2,
+                          __global const float *diag, int has_diag)
 {
     size_t k = get_global_id(0), i = get_global_id(1);
     if (i >= count) return;
     size_t cp = (size_t)cp16 * 16, k16 = k * 16;
-    float16 v = harm_nsum(u, nb, i, cp, k16) * (1.0f / 6.0f);
+    float16 v = harm_nsum(u, nb, i, cp, k16) * (has_diag ? 1.0f / diag[i] : (1.0f / 6.0f));
     float16 d = v - HARM_LOAD(i);
     vstore16(v, 0, un + i * cp + k16);
     maxc[i * cp16 + k] = harm_hmax(fabs(d));
+    if (has_diag) d *= diag[i];
     d2[i * cp16 + k] = harm_hsum(d * d);
 }
 

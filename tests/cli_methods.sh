@@ -46,9 +46,9 @@ assert np.abs(w @ V - P).max() < 1e-12, np.abs(w @ V - P).max()
 assert abs(w.sum(1) - 1).max() < 1e-12 and w.min() > -1e-3, w.min()
 q = json.load(open('$T/hd.json'))['quality']; assert q['min_weight'] == w.min(), q
 "
-"$CB" bind "$T/pts.obj" "$T/u.obj" --method harmonic --resolution 32 --correction none --engine cpu --dtype f64 -o "$T/h.npy" --json >"$T/hr.json" 2>"$T/err"
+"$CB" bind "$T/pts.obj" "$T/u.obj" --method harmonic --resolution 32 --boundary hat --correction none --engine cpu --dtype f64 -o "$T/h.npy" --json >"$T/hr.json" 2>"$T/err"
 check "bind harmonic succeeds" test $? -eq 0
-py "harmonic weights without the correction sum to one, are non-negative, and the sidecar records the grid parameters" "
+py "harmonic weights with hat values and no correction sum to one, are non-negative, and the sidecar records the grid parameters" "
 import json, numpy as np
 w = np.load('$T/h.npy'); assert w.shape[0] == 13, w.shape
 assert abs(w.sum(1) - 1).max() < 1e-12 and w.min() > -1e-6, (w.sum(1), w.min())

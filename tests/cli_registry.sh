@@ -82,7 +82,7 @@ check "the harmonic sidecar holds every parameter in table order, the --json rep
 import json
 m = json.load(open('$T/h.json'))
 assert list(m['params'].items()) == [('resolution', 16), ('tolerance', 1e-6), ('solver', 'jacobi'),
-                                     ('boundary', 'hat'), ('correction', 'exact')], m['params']
+                                     ('boundary', 'subcell'), ('correction', 'exact')], m['params']
 r = json.load(open('$T/h.out'))['harmonic']
 for k in ('thesis_stop_iteration', 'thesis_stop_residual', 'threads', 'grid', 'seconds'):
     assert k in r, k
@@ -106,7 +106,7 @@ check "cagebindd starts" test -n "$URL"
 check "remote harmonic bind with flags succeeds" test $? -eq 0
 check "the server stored the flags' values with the defaults filled in" python3 -c "
 import json; p = json.load(open('$T/r.out'))['params']
-assert p == {'resolution': 16, 'solver': 'cg', 'tolerance': 1e-6, 'boundary': 'hat', 'correction': 'exact'}, p"
+assert p == {'resolution': 16, 'solver': 'cg', 'tolerance': 1e-6, 'boundary': 'subcell', 'correction': 'exact'}, p"
 "$CB" --server "$URL" bind "$T/m.obj" "$T/cage.obj" --method mvc --resolution 16 2>"$T/err"
 check "remote: a flag of another method is a usage error" test $? -eq 2
 "$CB" --server "$URL" bind "$T/m.obj" "$T/cage.obj" --method harmonic --tolerance 1 2>"$T/err"

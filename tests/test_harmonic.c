@@ -256,7 +256,7 @@ static void linear_boundary_values_give_linear_precision_to_solver_tolerance(voi
     double *pts = inside_points(&cage, n, 0.25, 17); /* stencils clear of exterior cells */
     double lin[2], pou;
     for (int b = 0; b < 2; b++) {
-        cb_harmonic_options o = {.resolution = 24, .linear_boundary = b};
+        cb_harmonic_options o = {.resolution = 24, .boundary = (cb_harmonic_boundary)b};
         cb_weights w;
         cb_harmonic_report r;
         cb_error e;
@@ -307,7 +307,6 @@ static void the_default_binding_reproduces_the_rest_pose_to_round_off(void **sta
         cb_method_params p;
         cb_error e;
         assert_int_equal(cb_method_params_init(&p, CB_METHOD_HARMONIC, &e), CB_OK);
-        assert_int_equal(cb_method_param_set(&p, "--resolution", "32", &e), CB_OK);
         cb_weights w;
         assert_int_equal(cb_bind_method(&cage, pts, n, &p, NULL, &w, NULL, &e), CB_OK);
         cb_quality q64, q32;
@@ -324,6 +323,135 @@ static void the_default_binding_reproduces_the_rest_pose_to_round_off(void **sta
         free(pts);
         cb_mesh_free(&cage);
     }
+}
+
+/* Mean |w - ref| over all entries. */
+static double mean_distance(const cb_weights *a, const cb_weights *b)
+{
+    double d = 0;
+    for (size_t i = 0; i < a->npoints * a->ncols; i++) d += fabs(a->w[i] - b->w[i]);
+    return d / (double)(a->npoints * a->ncols);
+}
+
+static void sub_cell_boundary_reproduces_linear_functions_at_any_resolution(void **state)
+{
+    /* --correction none: the scheme alone. Points right up to the cage, so
+     * the cut cells' sampling is exercised too. */
+    (void)state;
+    cb_mesh cage = {0};
+    assert_int_equal(fx_star_cage(&cage, 1, 6), CB_OK);
+    const size_t n = 400;
+    double *pts = inside_points(&cage, n, 0.0, 17);
+    const int res[] = {16, 23, 40};
+    for (int r = 0; r < 3; r++) {
+        cb_harmonic_options o = {
+            .resolution = res[r], .tolerance = 1e-7, .boundary = CB_BOUNDARY_SUBCELL};
+        cb_weights w;
+        cb_harmonic_report rep;
+        cb_error e;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w, &rep, &e), CB_OK);
+        double pou, lin;
+        identities(&w, &cage, pts, &pou, &lin);
+        print_message("res %d: linear precision error %.3g, %d cycles\n", res[r], lin,
+                      rep.iterations);
+        assert_true(pou < 1e-12);
+        assert_true(lin < 3e-5);
+        assert_true(rep.residual <= 1e-7);
+        /* the stencil stays symmetric: conjugate gradients solve it too */
+        o.solver = CB_SOLVER_CG;
+        cb_weights wg;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &wg, NULL, &e), CB_OK);
+        double dmax = 0;
+        for (size_t i = 0; i < n * w.ncols; i++) dmax = fmax(dmax, fabs(wg.w[i] - w.w[i]));
+        assert_true(dmax < 1e-4);
+        cb_weights_free(&wg);
+        cb_weights_free(&w);
+    }
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+static void sub_cell_boundary_converges_at_second_order_on_an_icosahedron(void **state)
+{
+    /* 42-vertex subdivided icosahedron: the distance to a fine run falls at
+     * least 3x from res 16 to res 32 (whole cells: about 2x). */
+    (void)state;
+    cb_mesh cage = {0};
+    assert_int_equal(fx_icosphere(&cage, 1, 1.0), CB_OK);
+    assert_int_equal(cage.nverts, 42);
+    const size_t n = 500;
+    double *pts = inside_points(&cage, n, 0.0, 23);
+    const int ref_res = SANITIZED ? 64 : 128;
+    double d[2][2];
+    for (int b = 0; b < 2; b++) {
+        cb_harmonic_boundary bd = b ? CB_BOUNDARY_SUBCELL : CB_BOUNDARY_HAT;
+        cb_weights w[3];
+        const int res[3] = {16, 32, ref_res};
+        for (int r = 0; r < 3; r++) {
+            cb_harmonic_options o = {.resolution = res[r], .boundary = bd};
+            cb_error e;
+            assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w[r], NULL, &e), CB_OK);
+        }
+        d[b][0] = mean_distance(&w[0], &w[2]);
+        d[b][1] = mean_distance(&w[1], &w[2]);
+        print_message("%s: distance to res %d: res 16 %.3g, res 32 %.3g (%.2fx)\n",
+                      b ? "subcell" : "hat", ref_res, d[b][0], d[b][1], d[b][0] / d[b][1]);
+        for (int r = 0; r < 3; r++) cb_weights_free(&w[r]);
+    }
+    assert_true(d[1][0] >= 3 * d[1][1]);
+    assert_true(d[1][1] * 3 < d[0][1]); /* and far closer than whole cells */
+    free(pts);
+    cb_mesh_free(&cage);
+}
+
+/* A 3x3x3 block without its top centre and one corner voxel, the grid
+ * lines 0..3 mapped to at[0..3]. */
+static void notched_block(cb_mesh *m, const double at[4])
+{
+    char cells[28];
+    memset(cells, '#', 27);
+    cells[27] = 0;
+    cells[1 + 3 * (1 + 3 * 2)] = '.';
+    cells[0] = '.';
+    assert_int_equal(fx_voxels(m, 3, 3, 3, cells), CB_OK);
+    for (size_t i = 0; i < 3 * m->nverts; i++) m->verts[i] = at[(int)m->verts[i]];
+}
+
+static void sub_cell_boundary_is_exact_where_the_cage_meets_grid_nodes(void **state)
+{
+    /* At resolution 16 on [-1, 1] the nodes sit at odd multiples of 1/16:
+     * the block's inner faces at +-9/16 lie in node planes and its inner
+     * vertices are nodes, so many nodes are exactly on the cage and many
+     * grid lines run inside its faces. Same accuracy as the block moved off
+     * the nodes, no NaN. */
+    (void)state;
+    const double on[4] = {-1, -0.5625, 0.5625, 1}, off[4] = {-1, -0.5311, 0.5943, 1};
+    double lin[2], dist[2];
+    for (int c = 0; c < 2; c++) {
+        cb_mesh cage = {0};
+        notched_block(&cage, c ? off : on);
+        const size_t n = 400;
+        double *pts = inside_points(&cage, n, 0.0, 41);
+        cb_weights w, ref;
+        cb_harmonic_options o = {.resolution = 16, .boundary = CB_BOUNDARY_SUBCELL};
+        cb_error e;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &w, NULL, &e), CB_OK);
+        o.resolution = 48;
+        assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &ref, NULL, &e), CB_OK);
+        for (size_t i = 0; i < n * w.ncols; i++) assert_true(isfinite(w.w[i]));
+        double pou;
+        identities(&w, &cage, pts, &pou, &lin[c]);
+        dist[c] = mean_distance(&w, &ref);
+        print_message("%s nodes: linear precision %.3g, distance to res 48 %.3g\n",
+                      c ? "off" : "on", lin[c], dist[c]);
+        assert_true(pou < 1e-12);
+        assert_true(lin[c] < 1e-4);
+        cb_weights_free(&w);
+        cb_weights_free(&ref);
+        free(pts);
+        cb_mesh_free(&cage);
+    }
+    assert_true(dist[0] < 2 * dist[1]);
 }
 
 static void points_outside_the_cage_get_nearest_hat_values(void **state)
@@ -434,9 +562,14 @@ static void opencl_solver_agrees_with_the_cpu_solver(void **state)
     assert_int_equal(fx_star_cage(&cage, 1, 3), CB_OK);
     const size_t n = 200;
     double *pts = inside_points(&cage, n, 0.02, 21);
-    for (int s = 0; s < 2; s++) {
-        cb_harmonic_solver sv = s ? CB_SOLVER_JACOBI : CB_SOLVER_MULTIGRID;
-        cb_harmonic_options o = {.resolution = 32, .solver = sv, .linear_boundary = s};
+    /* multigrid with hat values, Jacobi with linear ones, multigrid and
+     * Jacobi on the sub-cell boundary's own diagonal */
+    for (int s = 0; s < 4; s++) {
+        cb_harmonic_solver sv = s & 1 ? CB_SOLVER_JACOBI : CB_SOLVER_MULTIGRID;
+        cb_harmonic_options o = {.resolution = 32,
+                                 .solver = sv,
+                                 .boundary = s < 2 ? (cb_harmonic_boundary)s
+                                                   : CB_BOUNDARY_SUBCELL};
         cb_weights wc, wd;
         cb_harmonic_report rc, rd;
         assert_int_equal(cb_bind_harmonic(&cage, pts, n, &o, &wc, &rc, &e), CB_OK);
@@ -452,8 +585,9 @@ static void opencl_solver_agrees_with_the_cpu_solver(void **state)
         assert_true(abs(rd.iterations - rc.iterations) <= 1);
         double dmax = 0;
         for (size_t i = 0; i < n * wc.ncols; i++) dmax = fmax(dmax, fabs(wd.w[i] - wc.w[i]));
-        printf("%s: CPU %d, device %d iterations, max weight difference %.2e\n",
-               s ? "Jacobi" : "multigrid", rc.iterations, rd.iterations, dmax);
+        printf("%s%s: CPU %d, device %d iterations, max weight difference %.2e\n",
+               s & 1 ? "Jacobi" : "multigrid", s < 2 ? "" : " (sub-cell)", rc.iterations,
+               rd.iterations, dmax);
         assert_true(dmax < 1e-4);
         cb_weights_free(&wc);
         cb_weights_free(&wd);
@@ -482,6 +616,9 @@ int main(void)
         cmocka_unit_test(linear_boundary_values_give_linear_precision_to_solver_tolerance),
         cmocka_unit_test(exact_correction_restores_both_identities),
         cmocka_unit_test(the_default_binding_reproduces_the_rest_pose_to_round_off),
+        cmocka_unit_test(sub_cell_boundary_reproduces_linear_functions_at_any_resolution),
+        cmocka_unit_test(sub_cell_boundary_converges_at_second_order_on_an_icosahedron),
+        cmocka_unit_test(sub_cell_boundary_is_exact_where_the_cage_meets_grid_nodes),
         cmocka_unit_test(points_outside_the_cage_get_nearest_hat_values),
         cmocka_unit_test(bad_arguments_are_refused_with_clear_errors),
         cmocka_unit_test(cpu_threads_give_the_weights_of_one_thread),

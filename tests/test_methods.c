@@ -41,7 +41,7 @@ static const struct {
      "sha256:9f10542ebb8dd4c2344355f794d34fec17ba5a0ec7984f40c18ec8c77ea30454"},
     {"green", "{\"tol_rel\":3e-10}", "fp64", "{\"tol_rel\":3e-10}",
      "sha256:8ea8abb79684b0b1a4e0aebe8738f8d161b7842b333a976851e436778a3f2b1c"},
-    {"harmonic", "{\"correction\":\"none\"}", "fp64",
+    {"harmonic", "{\"boundary\":\"hat\",\"correction\":\"none\"}", "fp64",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":9.9999999999999995e-7}",
      "sha256:c32bb5f8e7a35f504f98723596f4c0643deb69c35df78a7a07ef48f71530cc47"},
@@ -53,15 +53,17 @@ static const struct {
      "\"tolerance\":9.9999999999999995e-7}",
      "sha256:c32bb5f8e7a35f504f98723596f4c0643deb69c35df78a7a07ef48f71530cc47"},
     {"harmonic",
-     "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\",\"correction\":\"none\"}", "fp32",
+     "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\",\"boundary\":\"hat\","
+     "\"correction\":\"none\"}",
+     "fp32",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":32,\"solver\":\"cg\","
      "\"tolerance\":1e-8}",
      "sha256:4f9f77c3951b61eb2e2563b6b1cf2ea1e6e3470ef00a80355b42f8126488f60d"},
-    {"harmonic", "{\"tolerance\":1e-12,\"correction\":\"none\"}", "fp64",
+    {"harmonic", "{\"tolerance\":1e-12,\"boundary\":\"hat\",\"correction\":\"none\"}", "fp64",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":9.9999999999999998e-13}",
      "sha256:542a14a1fa6a60cc33c327e577c03fae49520c9118df4a44f1ce6183f527b902"},
-    {"harmonic", "{\"tolerance\":0.1,\"correction\":\"none\"}", "fp64",
+    {"harmonic", "{\"tolerance\":0.1,\"boundary\":\"hat\",\"correction\":\"none\"}", "fp64",
      "{\"boundary\":\"hat\",\"correction\":\"none\",\"resolution\":64,\"solver\":\"multigrid\","
      "\"tolerance\":0.10000000000000001}",
      "sha256:24730bd914396cd7dec2fab00735bcd2674e5d2a08db8cfe066444424718be94"},
@@ -70,6 +72,11 @@ static const struct {
      "{\"boundary\":\"linear\",\"correction\":\"exact\",\"resolution\":256,\"solver\":"
      "\"multigrid\",\"tolerance\":9.9999999999999995e-7}",
      "sha256:d96125ee2abff099f6d6a1f86e2c3094c01420005e9fd091e5e8ea6dc3612a96"},
+    /* the defaults since the sub-cell boundary and the exact correction */
+    {"harmonic", "{}", "fp64",
+     "{\"boundary\":\"subcell\",\"correction\":\"exact\",\"resolution\":64,\"solver\":"
+     "\"multigrid\",\"tolerance\":9.9999999999999995e-7}",
+     "sha256:27492f12d1519d676a987d3395ad8ef4c7efbd1eb46e8ab08d3c625b1a3b51e1"},
     {"imvc", "{}", "fp64", "{\"correction\":\"exact\",\"distance\":\"edges\"}",
      "sha256:2ba3011eaa897967beb48406043a4e994bffee9735860fe1fe882216da597857"},
     {"imvc", "{\"distance\":\"edges\",\"correction\":\"exact\"}", "fp64",
@@ -153,7 +160,7 @@ static void json_params_are_strict_and_name_the_key(void **state)
         {"harmonic", "{\"solver\":\"sor\"}", CB_ERR_INVALID,
          "params.solver must be one of multigrid, cg, jacobi"},
         {"harmonic", "{\"boundary\":1}", CB_ERR_INVALID,
-         "params.boundary must be one of hat, linear"},
+         "params.boundary must be one of hat, linear, subcell"},
         {"imvc", "{\"resolution\":64}", CB_ERR_UNSUPPORTED,
          "unknown parameter 'resolution' (params.resolution) for method imvc (known: distance, "
          "correction, surface_subdiv)"},
@@ -194,6 +201,7 @@ static void flags_parse_with_the_registry_ranges(void **state)
     assert_int_equal(cb_method_param_set(&p, "--resolution", "32", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--tolerance", "1e-8", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--solver", "cg", &err), CB_OK);
+    assert_int_equal(cb_method_param_set(&p, "--boundary", "hat", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--correction", "none", &err), CB_OK);
     assert_int_equal(cb_method_param_set(&p, "--resolution", "8", &err), CB_ERR_INVALID);
     assert_string_equal(err.message, "--resolution must be an integer in 16..256, not '8'");
@@ -215,7 +223,7 @@ static void flags_parse_with_the_registry_ranges(void **state)
     free(c);
     c = cb_method_params_json(&p, CB_PARAMS_GIVEN);
     assert_string_equal(c, "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\","
-                           "\"correction\":\"none\"}");
+                           "\"boundary\":\"hat\",\"correction\":\"none\"}");
     free(c);
     c = cb_method_params_json(&p, CB_PARAMS_SIDECAR);
     assert_string_equal(c, "{\"resolution\":32,\"tolerance\":1e-8,\"solver\":\"cg\","
@@ -257,7 +265,7 @@ static void params_fill_the_option_structs(void **state)
     assert_int_equal(h.resolution, 40);
     assert_true(h.tolerance == 1e-6);
     assert_int_equal(h.solver, CB_SOLVER_JACOBI);
-    assert_int_equal(h.linear_boundary, 1);
+    assert_int_equal(h.boundary, CB_BOUNDARY_LINEAR);
     assert_int_equal(h.exact_correction, 1);
     assert_true(b.tol_rel == 0 && io.distance == 0);
 
@@ -376,8 +384,9 @@ static void bind_method_gives_the_weights_of_each_method_s_own_function(void **s
         assert_int_equal(rep.method, ms->method);
         cb_result r;
         if (ms->method == CB_METHOD_HARMONIC) {
-            /* the registry's defaults: the exact correction */
-            cb_harmonic_options o = {.resolution = 16, .exact_correction = 1};
+            /* the registry's defaults: sub-cell boundary, exact correction */
+            cb_harmonic_options o = {
+                .resolution = 16, .boundary = CB_BOUNDARY_SUBCELL, .exact_correction = 1};
             cb_harmonic_report hr;
             r = cb_bind_harmonic(&cage, pts, 3, &o, &b, &hr, &err);
             assert_int_equal(hr.iterations, rep.harmonic.iterations);

@@ -34,6 +34,7 @@ typedef struct hm_cl {
     cl_mem u[CB_HM_MAX_LEVELS], f[CB_HM_MAX_LEVELS], nb[CB_HM_MAX_LEVELS];
     cl_mem child[CB_HM_MAX_LEVELS], pro[CB_HM_MAX_LEVELS];
     cl_mem u2, part, part2, red, dummy, r;
+    cl_mem diag;     /* level 0's diagonal (sub-cell boundary), else NULL */
     size_t part_n;   /* floats in part / part2 */
     float *red_host; /* part_n / REDUCE_CHUNK + 1 */
     cl_uint cp16;
@@ -49,8 +50,8 @@ static void release_all(hm_cl *c)
         for (int j = 0; j < 5; j++)
             if (*m[j]) clReleaseMemObject(*m[j]);
     }
-    cl_mem extra[6] = {c->u2, c->part, c->part2, c->red, c->dummy, c->r};
-    for (int j = 0; j < 6; j++)
+    cl_mem extra[7] = {c->u2, c->part, c->part2, c->red, c->dummy, c->r, c->diag};
+    for (int j = 0; j < 7; j++)
         if (extra[j]) clReleaseMemObject(extra[j]);
     free(c->red_host);
     free(c);
@@ -178,6 +179,9 @@ static cb_result cl_begin(void *engine, cbi_hm_problem *prob, int jacobi, void *
                        err)) != CB_OK)
         goto cleanup;
     if ((rc = make_buf(c, 64, NULL, &c->dummy, err)) != CB_OK) goto cleanup;
+    if (prob->lev[0].diag && (rc = make_buf(c, prob->lev[0].nunk * sizeof(float),
+                                            prob->lev[0].diag, &c->diag, err)) != CB_OK)
+        goto cleanup;
     c->red_host = malloc((c->part_n / REDUCE_CHUNK + 1) * sizeof(float));
     if (!c->red_host) {
         rc = cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory");
@@ -233,6 +237,10 @@ static cb_result cl_smooth(void *ctx, int level, int colour, float omega, float 
     ARG(HK_SMOOTH, 7, omega);
     ARG(HK_SMOOTH, 8, want);
     ARG(HK_SMOOTH, 9, c->part);
+    cl_int has_diag = level == 0 && c->diag;
+    cl_mem diag = has_diag ? c->diag : c->dummy;
+    ARG(HK_SMOOTH, 10, diag);
+    ARG(HK_SMOOTH, 11, has_diag);
     if ((rc = launch(c, HK_SMOOTH, count, err)) != CB_OK) goto cleanup;
     if (maxc) {
         double m;
@@ -264,6 +272,10 @@ static cb_result cl_resid(hm_cl *c, int level, size_t first, size_t count, int s
     ARG(HK_RESID, 8, c->r);
     ARG(HK_RESID, 9, wp);
     ARG(HK_RESID, 10, c->part);
+    cl_int has_diag = level == 0 && c->diag;
+    cl_mem diag = has_diag ? c->diag : c->dummy;
+    ARG(HK_RESID, 11, diag);
+    ARG(HK_RESID, 12, has_diag);
     rc = launch(c, HK_RESID, count, err);
 cleanup:
     return rc;
@@ -350,6 +362,10 @@ static cb_result cl_jacobi(void *ctx, double *r2, float *maxc, cb_error *err)
     ARG(HK_JACOBI, 4, c->cp16);
     ARG(HK_JACOBI, 5, c->part);
     ARG(HK_JACOBI, 6, c->part2);
+    cl_int has_diag = c->diag != NULL;
+    cl_mem diag = has_diag ? c->diag : c->dummy;
+    ARG(HK_JACOBI, 7, diag);
+    ARG(HK_JACOBI, 8, has_diag);
     if ((rc = launch(c, HK_JACOBI, count, err)) != CB_OK) goto cleanup;
     if ((rc = reduce(c, c->part, c->part_n, 1, &m, err)) != CB_OK) goto cleanup;
     if ((rc = reduce(c, c->part2, c->part_n, 0, &s, err)) != CB_OK) goto cleanup;
@@ -357,7 +373,8 @@ static cb_result cl_jacobi(void *ctx, double *r2, float *maxc, cb_error *err)
     cl_mem t = c->u[0];
     c->u[0] = c->u2;
     c->u2 = t;
-    *r2 = 36.0 * s; /* residual of the old iterate = 6 (new - old) */
+    /* residual of the old iterate = 6 (new - old), or diag (new - old) */
+    *r2 = (c->diag ? 1.0 : 36.0) * s;
     *maxc = (float)m;
 cleanup:
     return rc;

@@ -17,6 +17,7 @@
  * Jacobi (the thesis's method) stay selectable for comparison. */
 #include "coords/harmonic_internal.h"
 #include "geom/geom.h"
+#include "geom/predicates.h"
 
 #include <assert.h>
 #include <float.h>
@@ -130,7 +131,24 @@ typedef struct grid {
                      triangle seen in a one-cell neighbourhood */
     int32_t *tri; /* that triangle */
     size_t counts[3];
+    /* Sub-cell boundary only. */
+    uint8_t *unk;           /* cells whose centre (node) is an unknown */
+    struct crossing *cross; /* grid edges meeting the cage, by key */
+    size_t ncross;
+    size_t nunk, nfixed; /* unknowns, fixed slots (one per cut arm) */
+    int64_t *fix_src;    /* per fixed slot: crossing, or -1 - cell of
+                            a neighbour reached without a crossing */
+    float *fix_theta;    /* per fixed slot: arm length / h */
 } grid;
+
+/* Where the grid edge from a node along one of its 6 arms (-x, +x, -y, +y,
+ * -z, +z) meets a cage triangle: at theta (of a cell) from the node. */
+typedef struct crossing {
+    uint64_t key; /* 6 * node cell + arm */
+    float theta;
+    int32_t tri;
+    float bary[3];
+} crossing;
 
 static size_t cell_index(const grid *g, int x, int y, int z)
 {
@@ -279,6 +297,175 @@ done:
 }
 
 /* ------------------------------------------------------------------------ */
+/* Sub-cell boundary (docs/REFERENCES.md, T3): the unknowns are the nodes
+ * (cell centres) inside the cage; an arm of a node's 7-point stencil that
+ * crosses the cage ends at the crossing, theta h away, where the cage's value
+ * is known. The stencil is Gibou et al.'s ("A second-order-accurate symmetric
+ * discretization of the Poisson equation on irregular domains", J. Comput.
+ * Phys. 176, 2002): a cut arm's flux is (u_c - u) / theta, so the row is
+ * sum_arms (u_arm - u) / theta_arm = 0. Couplings between unknowns stay 1
+ * both ways: the matrix is a symmetric M-matrix whose diagonal grows near the
+ * cage, and the multigrid, CG and Jacobi steps only divide by that diagonal
+ * instead of 6. Linear functions are reproduced exactly, and the solution is
+ * second order in h (Shortley-Weller's unequal-arm stencil is too, but not
+ * symmetric). */
+
+/* Shortest arm: a node on the cage (theta 0) gets its value from the cage,
+ * up to theta_min h of extrapolation. */
+#define THETA_MIN 1e-4f
+
+static int cross_cmp(const void *a, const void *b)
+{
+    const crossing *x = a, *y = b;
+    if (x->key != y->key) return x->key < y->key ? -1 : 1;
+    return (x->theta > y->theta) - (x->theta < y->theta);
+}
+
+static cb_result cross_push(grid *g, size_t *cap, int idx[3], int axis, long i, int arm,
+                            double theta, size_t t, const double *b, cb_error *err)
+{
+    if (i < 0 || i >= g->n[axis]) return CB_OK;
+    if (g->ncross == *cap) {
+        size_t nc = *cap ? 2 * *cap : 4096;
+        crossing *n = cbi_realloc_array(g->cross, nc, sizeof *n);
+        if (!n) return cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory (crossings)");
+        g->cross = n, *cap = nc;
+    }
+    idx[axis] = (int)i;
+    crossing *c = &g->cross[g->ncross++];
+    c->key = 6 * (uint64_t)cell_index(g, idx[0], idx[1], idx[2]) + (uint64_t)arm;
+    c->theta = (float)fmin(1.0, fmax(0.0, theta));
+    c->tri = (int32_t)t;
+    for (int k = 0; k < 3; k++) c->bary[k] = (float)b[k];
+    return CB_OK;
+}
+
+/* Every grid edge (two nodes along an axis) that crosses the cage: per axis,
+ * every triangle against the node lines parallel to it around its bounding
+ * box, decided by cbi_axis_line_crosses. Both nodes get the crossing on
+ * their arm toward it; a node exactly on the cage gets theta 0 on both arms
+ * along that axis. Sorted by key, nearest crossing first. */
+static cb_result find_crossings(const cb_mesh *cage, grid *g, cb_error *err)
+{
+    size_t cap = 0;
+    const double h = g->h;
+    cb_result rc = CB_OK;
+    for (int a = 0; a < 3; a++) {
+        const int ax[2] = {(a + 1) % 3, (a + 2) % 3};
+        for (size_t t = 0; t < cage->ntris; t++) {
+            const uint32_t *f = cage->tris + 3 * t;
+            const double *P[3] = {cage->verts + 3 * (size_t)f[0],
+                                  cage->verts + 3 * (size_t)f[1],
+                                  cage->verts + 3 * (size_t)f[2]};
+            int lo[2], hi[2];
+            for (int k = 0; k < 2; k++) {
+                const int c = ax[k];
+                double mn = fmin(P[0][c], fmin(P[1][c], P[2][c]));
+                double mx = fmax(P[0][c], fmax(P[1][c], P[2][c]));
+                lo[k] = (int)floor((mn - g->origin[c]) / h - 0.5);
+                hi[k] = (int)ceil((mx - g->origin[c]) / h - 0.5);
+                if (lo[k] < 0) lo[k] = 0;
+                if (hi[k] > g->n[c] - 1) hi[k] = g->n[c] - 1;
+            }
+            for (int jv = lo[1]; jv <= hi[1]; jv++)
+                for (int ju = lo[0]; ju <= hi[0]; ju++) {
+                    double p[3], b[3];
+                    p[a] = 0;
+                    p[ax[0]] = g->origin[ax[0]] + ((double)ju + 0.5) * h;
+                    p[ax[1]] = g->origin[ax[1]] + ((double)jv + 0.5) * h;
+                    if (!cbi_axis_line_crosses(a, p, P[0], P[1], P[2], b)) continue;
+                    double s = b[0] * P[0][a] + b[1] * P[1][a] + b[2] * P[2][a];
+                    double q = (s - g->origin[a]) / h - 0.5, fl = floor(q), fr = q - fl;
+                    int idx[3];
+                    idx[ax[0]] = ju, idx[ax[1]] = jv, idx[a] = 0;
+                    long i0 = (long)fl;
+                    if ((rc = cross_push(g, &cap, idx, a, i0, 2 * a + 1, fr, t, b, err)) ||
+                        (rc = cross_push(g, &cap, idx, a, i0 + 1, 2 * a, 1 - fr, t, b, err)) ||
+                        (fr == 0 &&
+                         (rc = cross_push(g, &cap, idx, a, i0, 2 * a, 0, t, b, err))))
+                        return rc;
+                }
+        }
+    }
+    if (g->ncross) qsort(g->cross, g->ncross, sizeof *g->cross, cross_cmp);
+    return CB_OK;
+}
+
+static long cross_find(const grid *g, uint64_t key)
+{
+    size_t lo = 0, hi = g->ncross;
+    while (lo < hi) {
+        size_t m = lo + (hi - lo) / 2;
+        if (g->cross[m].key < key)
+            lo = m + 1;
+        else
+            hi = m;
+    }
+    return lo < g->ncross && g->cross[lo].key == key ? (long)lo : -1;
+}
+
+/* The cell one step along arm d (-x, +x, -y, +y, -z, +z), or -1 off the grid. */
+static long cell_step(const grid *g, size_t ci, int d)
+{
+    const size_t nx = (size_t)g->n[0], ny = (size_t)g->n[1];
+    const int c[3] = {(int)(ci % nx), (int)((ci / nx) % ny), (int)(ci / (nx * ny))};
+    const int a = d / 2, s = d & 1 ? 1 : -1;
+    if (c[a] + s < 0 || c[a] + s >= g->n[a]) return -1;
+    const long step[3] = {1, (long)nx, (long)(nx * ny)};
+    return (long)ci + s * step[a];
+}
+
+/* Unknowns: the nodes inside the cage, the interior cells' and, among the
+ * boundary cells, those whose centre has a winding number of one. Then the
+ * crossings, and the number of fixed slots: one per arm that crosses the
+ * cage or reaches a node that is no unknown (when the exact crossing tests
+ * of that grid line, on their perturbed line, disagree with the winding
+ * number: the arm then ends at that node, with the cage's value nearest
+ * to it). */
+static cb_result subcell_prepare(const cb_mesh *cage, grid *g, cb_error *err)
+{
+    const size_t chunk = classify_chunk(g);
+    double *pts = cbi_alloc_array(3 * chunk, sizeof *pts);
+    size_t *at = cbi_alloc_array(chunk, sizeof *at);
+    uint8_t *cls = cbi_alloc_array(chunk, 1);
+    g->unk = cbi_calloc_array(g->ncells, 1);
+    cb_result rc = CB_OK;
+    if (!pts || !at || !cls || !g->unk) {
+        rc = cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory (sub-cell boundary)");
+        goto done;
+    }
+    const int nx = g->n[0], ny = g->n[1];
+    size_t ci = 0;
+    while (ci < g->ncells) {
+        size_t n = 0;
+        for (; ci < g->ncells && n < chunk; ci++) {
+            if (g->type[ci] == CELL_INTERIOR) g->unk[ci] = 1;
+            if (g->type[ci] != CELL_BOUNDARY) continue;
+            cell_centre(g, (int)(ci % (size_t)nx), (int)((ci / (size_t)nx) % (size_t)ny),
+                        (int)(ci / ((size_t)nx * (size_t)ny)), pts + 3 * n);
+            at[n++] = ci;
+        }
+        if (!n) break;
+        if ((rc = cb_classify_points(cage, pts, n, 0, cls, NULL, err)) != CB_OK) goto done;
+        for (size_t k = 0; k < n; k++) g->unk[at[k]] = cls[k] == CB_INSIDE;
+    }
+    if ((rc = find_crossings(cage, g, err)) != CB_OK) goto done;
+    g->nunk = g->nfixed = 0;
+    for (size_t i = 0; i < g->ncells; i++) {
+        if (!g->unk[i]) continue;
+        g->nunk++;
+        for (int d = 0; d < 6; d++) {
+            long nb = cell_step(g, i, d);
+            if (cross_find(g, 6 * (uint64_t)i + (uint64_t)d) >= 0 || nb < 0 || !g->unk[nb])
+                g->nfixed++;
+        }
+    }
+done:
+    free(pts), free(at), free(cls);
+    return rc;
+}
+
+/* ------------------------------------------------------------------------ */
 /* Multigrid hierarchy                                                        */
 
 static void level_free(cbi_hm_level *l)
@@ -290,6 +477,7 @@ static void level_free(cbi_hm_level *l)
     free(l->pro);
     free(l->u);
     free(l->f);
+    free(l->diag);
     memset(l, 0, sizeof *l);
 }
 
@@ -373,6 +561,47 @@ static cb_result build_fine(const grid *g, cbi_hm_problem *p, cb_error *err)
             l->map[i] = (int32_t)l->zero_slot;
     }
     level_neighbours(l);
+    return CB_OK;
+}
+
+/* Level 0 of a sub-cell boundary: the unknowns, then one fixed slot per cut
+ * arm (in the unknowns' order), then the zero slot. */
+static cb_result build_fine_subcell(grid *g, cbi_hm_problem *p, cb_error *err)
+{
+    cbi_hm_level *l = &p->lev[0];
+    l->nx = g->n[0], l->ny = g->n[1], l->nz = g->n[2];
+    cb_result rc = level_number(l, g->unk, g->nfixed, err);
+    if (rc != CB_OK) return rc;
+    g->fix_src = cbi_alloc_array(g->nfixed, sizeof *g->fix_src);
+    g->fix_theta = cbi_alloc_array(g->nfixed, sizeof *g->fix_theta);
+    l->diag = cbi_alloc_array(l->nunk, sizeof *l->diag);
+    if ((g->nfixed && (!g->fix_src || !g->fix_theta)) || !l->diag)
+        return cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory (grid index)");
+    size_t k = 0;
+    for (size_t i = 0; i < l->nunk; i++) {
+        const size_t ci = (size_t)l->cellof[i];
+        double dg = 0;
+        for (int d = 0; d < 6; d++) {
+            long nb = cell_step(g, ci, d), j = cross_find(g, 6 * (uint64_t)ci + (uint64_t)d);
+            int32_t slot;
+            if (j < 0 && nb >= 0 && g->unk[nb]) {
+                slot = l->map[nb];
+                dg += 1;
+            } else {
+                assert(k < g->nfixed);
+                float th = j >= 0 ? fmaxf(g->cross[j].theta, THETA_MIN) : 1.0f;
+                g->fix_src[k] = j >= 0 ? (int64_t)j : -1 - (int64_t)(nb >= 0 ? nb : (long)ci);
+                g->fix_theta[k] = th;
+                slot = (int32_t)(l->nunk + k++);
+                dg += 1.0 / (double)th;
+            }
+            l->nb[6 * i + (size_t)d] = slot;
+        }
+        l->diag[i] = (float)dg;
+    }
+    assert(k == g->nfixed);
+    for (size_t i = 0; i < g->ncells; i++)
+        if (l->map[i] < 0) l->map[i] = (int32_t)l->zero_slot;
     return CB_OK;
 }
 
@@ -552,7 +781,7 @@ static float job_max(const par_job *j)
 }
 
 /* Gauss-Seidel update of unknown i, over-relaxed by omega (1: plain):
- * u += omega * ((sum of neighbours + f) / 6 - u). */
+ * u += omega * ((sum of neighbours + f) / diag - u). */
 static inline void smooth_one(const cbi_hm_level *l, size_t cp, size_t i, float omega,
                               float *mx)
 {
@@ -566,6 +795,7 @@ static inline void smooth_one(const cbi_hm_level *l, size_t cp, size_t i, float 
                           *restrict n4 = u + (size_t)nb[4] * cp,
                           *restrict n5 = u + (size_t)nb[5] * cp;
     const float *restrict fi = l->f ? l->f + i * cp : NULL;
+    const float inv = l->diag ? 1.0f / l->diag[i] : 1.0f / 6.0f;
     for (size_t k0 = 0; k0 < cp; k0 += CB_HM_LANES) {
         float s[CB_HM_LANES];
         for (int j = 0; j < CB_HM_LANES; j++)
@@ -573,7 +803,7 @@ static inline void smooth_one(const cbi_hm_level *l, size_t cp, size_t i, float 
                    (n4[k0 + j] + n5[k0 + j]);
         if (fi)
             for (int j = 0; j < CB_HM_LANES; j++) s[j] += fi[k0 + j];
-        for (int j = 0; j < CB_HM_LANES; j++) s[j] *= (1.0f / 6.0f);
+        for (int j = 0; j < CB_HM_LANES; j++) s[j] *= inv;
         if (omega != 1.0f)
             for (int j = 0; j < CB_HM_LANES; j++)
                 s[j] = ui[k0 + j] + omega * (s[j] - ui[k0 + j]);
@@ -610,7 +840,7 @@ static cb_result cpu_smooth(void *ctx, int level, int colour, float omega, float
     return CB_OK;
 }
 
-/* r = f + sum(neighbours) - 6 u at unknown i, into r[cp]. */
+/* r = f + sum(neighbours) - diag u at unknown i, into r[cp]. */
 static inline void residual_one(const cbi_hm_level *l, size_t cp, size_t i, float *restrict r)
 {
     const float *u = l->u, *restrict ui = u + i * cp;
@@ -621,10 +851,11 @@ static inline void residual_one(const cbi_hm_level *l, size_t cp, size_t i, floa
                           *restrict n4 = u + (size_t)nb[4] * cp,
                           *restrict n5 = u + (size_t)nb[5] * cp;
     const float *restrict fi = l->f ? l->f + i * cp : NULL;
+    const float dg = l->diag ? l->diag[i] : 6.0f;
     for (size_t k0 = 0; k0 < cp; k0 += CB_HM_LANES) {
         for (int j = 0; j < CB_HM_LANES; j++) {
             size_t k = k0 + (size_t)j;
-            r[k] = (((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k])) - 6.0f * ui[k];
+            r[k] = (((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k])) - dg * ui[k];
         }
         if (fi)
             for (int j = 0; j < CB_HM_LANES; j++) r[k0 + (size_t)j] += fi[k0 + (size_t)j];
@@ -731,16 +962,19 @@ HOT static void jacobi_range(par_job *j, size_t a, size_t b, int t)
                     *n4 = u + (size_t)nb[4] * cp, *n5 = u + (size_t)nb[5] * cp;
         const float *ui = u + i * cp;
         float *o = un + i * cp;
+        /* residual = diag (new - old): sc scales the change to it, except
+         * for the constant 6 (applied to the sum) */
+        const float inv = l->diag ? 1.0f / l->diag[i] : 1.0f / 6.0f,
+                    sc = l->diag ? l->diag[i] : 1.0f;
         for (size_t k0 = 0; k0 < cp; k0 += CB_HM_LANES) {
             float m[CB_HM_LANES], d2[CB_HM_LANES];
             for (int q = 0; q < CB_HM_LANES; q++) {
                 size_t k = k0 + (size_t)q;
-                float v = (((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k])) *
-                          (1.0f / 6.0f);
+                float v = (((n0[k] + n1[k]) + (n2[k] + n3[k])) + (n4[k] + n5[k])) * inv;
                 float d = v - ui[k];
                 o[k] = v;
                 m[q] = fabsf(d);
-                d2[q] = d * d;
+                d2[q] = (sc * d) * (sc * d);
             }
             double sd = 0;
             for (int q = 0; q < CB_HM_LANES; q++) {
@@ -765,7 +999,8 @@ static cb_result cpu_jacobi(void *ctx, double *r2, float *maxc, cb_error *err)
     float *un = c->u2;
     c->u2 = l->u;
     l->u = un;
-    *r2 = 36.0 * job_sum(&j); /* residual of the old iterate = 6 (new - old) */
+    /* residual of the old iterate = 6 (new - old), or diag (new - old) */
+    *r2 = (l->diag ? 1.0 : 36.0) * job_sum(&j);
     *maxc = job_max(&j);
     return CB_OK;
 }
@@ -922,8 +1157,8 @@ static cb_result run_solver(const cbi_hm_ops *ops, void *ctx, cbi_hm_problem *p,
 }
 
 /* Conjugate gradients on level 0, one independent recurrence per function
- * (CPU only). The 7-point matrix has the constant diagonal 6, so Jacobi
- * preconditioning is a scaling and leaves the iterates unchanged. */
+ * (CPU only), unpreconditioned. The 7-point matrix is symmetric with the
+ * diagonal 6, or the sub-cell boundary's diagonal, couplings -1. */
 static cb_result cpu_cg(cbi_hm_problem *p, const solve_params *sp, solve_stats *st,
                         cb_error *err)
 {
@@ -957,7 +1192,7 @@ static cb_result cpu_cg(cbi_hm_problem *p, const solve_params *sp, solve_stats *
                 float s = d[(size_t)nb[0] * cp + k] + d[(size_t)nb[1] * cp + k] +
                           d[(size_t)nb[2] * cp + k] + d[(size_t)nb[3] * cp + k] +
                           d[(size_t)nb[4] * cp + k] + d[(size_t)nb[5] * cp + k];
-                float a = 6.0f * d[i * cp + k] - s;
+                float a = (l->diag ? l->diag[i] : 6.0f) * d[i * cp + k] - s;
                 q[i * cp + k] = a;
                 dq[k] += (double)a * d[i * cp + k];
             }
@@ -1027,12 +1262,120 @@ static int exact_correct(const cb_mesh *cage, const double *p, double *row)
     return 1;
 }
 
+/* Sub-cell sampling: trilinear over the 8 nodes around x, those that are no
+ * unknown replaced by the scheme's own extrapolation: first from each unknown
+ * neighbour in the dual cell whose arm toward the node is cut, through the
+ * crossing and the node one step further inside (when that arm is not cut),
+ * else through the crossing and that neighbour; then, for the nodes still
+ * missing, the parallelogram rule on a face of the cell (u = u1 + u2 - u12).
+ * All are exact on linear functions, so sampling keeps the scheme's linear
+ * precision. val holds 8 x C doubles. Returns 0 when no node is an
+ * unknown. */
+static int sample_subcell(const grid *g, const cbi_hm_problem *p, const double *x, double *row,
+                          double *val)
+{
+    const cbi_hm_level *l = &p->lev[0];
+    const size_t C = p->c, cp = p->cp;
+    int i0[3], known[8] = {0}, nknown = 0;
+    double t[3];
+    size_t cell[8];
+    for (int a = 0; a < 3; a++) {
+        double q = (x[a] - g->origin[a]) / g->h - 0.5, fl = floor(q);
+        i0[a] = (int)fl;
+        t[a] = q - fl;
+        if (i0[a] < 0) i0[a] = 0, t[a] = 0;
+        if (i0[a] > g->n[a] - 2) i0[a] = g->n[a] - 2, t[a] = 1;
+    }
+    for (int b = 0; b < 8; b++) {
+        cell[b] = cell_index(g, i0[0] + (b & 1), i0[1] + ((b >> 1) & 1),
+                             i0[2] + ((b >> 2) & 1));
+        if (!g->unk[cell[b]]) continue;
+        const float *v = l->u + (size_t)l->map[cell[b]] * cp;
+        for (size_t k = 0; k < C; k++) val[(size_t)b * C + k] = v[k];
+        known[b] = 1, nknown++;
+    }
+    if (!nknown) return 0;
+    for (int b = 0; b < 8; b++) {
+        if (known[b]) continue;
+        double *gh = val + (size_t)b * C;
+        int m = 0, rough = -1; /* rough: an arm whose extrapolation was damped */
+        memset(gh, 0, C * sizeof *gh);
+        for (int a = 0; a < 3; a++) {
+            const int bq = b ^ (1 << a);
+            if (!g->unk[cell[bq]]) continue;
+            const size_t iq = (size_t)l->map[cell[bq]];
+            const int arm = 2 * a + ((b >> a) & 1); /* from the neighbour toward b */
+            const size_t slot = (size_t)l->nb[6 * iq + (size_t)arm];
+            if (slot < l->nunk) continue;
+            const double th = g->fix_theta[slot - l->nunk];
+            const size_t back = (size_t)l->nb[6 * iq + (size_t)(arm ^ 1)];
+            const float *ub = l->u + slot * cp;
+            /* Through the crossing and the node behind the neighbour, or the
+             * crossing behind it (theta_b away): both exact on linear
+             * functions, the gain (1 - th) / (th + behind) at most 1 for a
+             * node and damped below 0.1 cell between two crossings. */
+            const double thb = back < l->nunk ? 1.0 : g->fix_theta[back - l->nunk];
+            const double den = th + thb;
+            if (den < 0.1) {
+                if (m == 0) rough = a;
+                if (m > 0 || rough != a) continue;
+            } else if (rough >= 0) {
+                memset(gh, 0, C * sizeof *gh), m = 0, rough = -1;
+            }
+            const double s = (1 - th) / fmax(den, 0.1), sb = back < l->nunk ? 1.0 : thb;
+            const float *u2 = l->u + back * cp;
+            for (size_t k = 0; k < C; k++) {
+                double gam = (double)ub[k] * th;
+                gh[k] += gam + (gam - (double)u2[k] * sb) * s;
+            }
+            m++;
+        }
+        if (!m) continue;
+        for (size_t k = 0; k < C; k++) gh[k] /= m;
+        known[b] = 2; /* not yet usable by the parallelogram pass below */
+    }
+    for (int b = 0; b < 8; b++) known[b] = known[b] != 0;
+    for (int pass = 0; pass < 2; pass++) {
+        int add[8] = {0};
+        for (int b = 0; b < 8; b++) {
+            if (known[b]) continue;
+            for (int a = 0; a < 3 && !add[b]; a++)
+                for (int c = a + 1; c < 3 && !add[b]; c++) {
+                    const int b1 = b ^ (1 << a), b2 = b ^ (1 << c), b12 = b1 ^ (1 << c);
+                    if (!known[b1] || !known[b2] || !known[b12]) continue;
+                    double *gh = val + (size_t)b * C;
+                    for (size_t k = 0; k < C; k++)
+                        gh[k] = val[(size_t)b1 * C + k] + val[(size_t)b2 * C + k] -
+                                val[(size_t)b12 * C + k];
+                    add[b] = 1;
+                }
+        }
+        for (int b = 0; b < 8; b++) known[b] |= add[b];
+    }
+    double wsum = 0;
+    for (int b = 0; b < 8; b++) {
+        double w = ((b & 1) ? t[0] : 1 - t[0]) * (((b >> 1) & 1) ? t[1] : 1 - t[1]) *
+                   (((b >> 2) & 1) ? t[2] : 1 - t[2]);
+        if (w == 0 || !known[b]) continue;
+        for (size_t k = 0; k < C; k++) row[k] += w * val[(size_t)b * C + k];
+        wsum += w;
+    }
+    if (!(wsum > 1e-6)) return 0;
+    for (size_t k = 0; k < C; k++) row[k] /= wsum;
+    return 1;
+}
+
 static cb_result sample(const cb_mesh *cage, const grid *g, const cbi_hm_problem *p,
                         const double *pts, size_t npts, int correct, cb_weights *out,
                         cb_harmonic_report *rep, cb_error *err)
 {
     uint8_t *cls = cbi_alloc_array(npts, 1);
-    if (!cls) return cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory");
+    double *ghost = g->unk ? cbi_alloc_array(8 * p->c, sizeof *ghost) : NULL;
+    if (!cls || (g->unk && !ghost)) {
+        free(cls);
+        free(ghost);
+        return cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory");
+    }
     /* A point in an interior cell is inside (the cell meets no triangle and
      * is cut off from the border); only the others need a winding number. */
     size_t counts[3];
@@ -1057,6 +1400,7 @@ static cb_result sample(const cb_mesh *cage, const grid *g, const cbi_hm_problem
     }
     if (rc != CB_OK) {
         free(cls);
+        free(ghost);
         return rc;
     }
     const cbi_hm_level *l = &p->lev[0];
@@ -1070,7 +1414,10 @@ static cb_result sample(const cb_mesh *cage, const grid *g, const cbi_hm_problem
         double *row = out->w + i * C;
         memset(row, 0, C * sizeof *row);
         int done = 0;
-        if (cls[i] == CB_INSIDE) {
+        if (cls[i] == CB_INSIDE && g->unk) {
+            done = sample_subcell(g, p, x, row, ghost);
+            if (!done) memset(row, 0, C * sizeof *row);
+        } else if (cls[i] == CB_INSIDE) {
             int i0[3];
             double t[3];
             for (int a = 0; a < 3; a++) {
@@ -1119,6 +1466,7 @@ static cb_result sample(const cb_mesh *cage, const grid *g, const cbi_hm_problem
         if (correct) exact_correct(cage, x, row);
     }
     free(cls);
+    free(ghost);
     rep->outside_points = outside;
     rep->drift_max = drift;
     rep->recon_err_max_rel = recon;
@@ -1276,6 +1624,8 @@ static cb_result harmonic_options(const cb_mesh *cage, const cb_harmonic_options
                        o->threads);
     if ((unsigned)o->solver > CB_SOLVER_JACOBI || o->max_iterations < 0)
         return cbi_err(err, CB_ERR_INVALID, "harmonic: unknown solver %d", (int)o->solver);
+    if ((unsigned)o->boundary > CB_BOUNDARY_SUBCELL)
+        return cbi_err(err, CB_ERR_INVALID, "harmonic: unknown boundary %d", (int)o->boundary);
     for (size_t i = 0; i < 3 * cage->ntris; i++)
         if (cage->tris[i] >= cage->nverts)
             return cbi_err(err, CB_ERR_RANGE,
@@ -1333,10 +1683,17 @@ static cb_result check_memory(const cb_harmonic_options *o, const grid *g,
                               const cbi_hm_problem *p, size_t npts, size_t scratch,
                               cb_harmonic_report *rep, cb_error *err)
 {
-    double vals = (double)(g->counts[CELL_INTERIOR] + g->counts[CELL_BOUNDARY] + 1) *
+    const int sub = g->unk != NULL;
+    double vals = (double)(sub ? g->nunk + g->nfixed + 1
+                               : g->counts[CELL_INTERIOR] + g->counts[CELL_BOUNDARY] + 1) *
                   (double)p->cp * 4;
-    double unk = (double)g->counts[CELL_INTERIOR];
+    double unk = (double)(sub ? g->nunk : g->counts[CELL_INTERIOR]);
     double est = (double)scratch + vals + unk * (4 + 24 + 32);
+    /* sub-cell: the unknowns' mask, the crossings, the fixed slots' sources
+     * and the diagonal */
+    if (sub)
+        est += (double)g->ncells + (double)g->ncross * sizeof(crossing) +
+               (double)g->nfixed * 12 + unk * 4;
     if (o->solver == CB_SOLVER_MULTIGRID)
         est += 0.25 * (2 * unk * (double)p->cp * 4 + unk * 64);
     if (o->solver == CB_SOLVER_JACOBI) est += vals;
@@ -1374,16 +1731,19 @@ double cb_harmonic_memory_bound(const cb_mesh *cage, size_t npts,
     /* Every cell counted interior: classification only lowers the counts. */
     g.counts[CELL_INTERIOR] = g.ncells;
     size_t scratch = g.ncells * (1 + 4 + 4 + 4) + classify_chunk(&g) * (24 + 8 + 1);
+    /* sub-cell: its mask and diagonal; its fixed slots stand for cells that
+     * are no unknown */
+    if (o.boundary == CB_BOUNDARY_SUBCELL) scratch += g.ncells * (1 + 4);
     check_memory(&o, &g, &p, npts, scratch, &rep, NULL);
     return (double)rep.memory_bytes;
 }
 
 /* Hierarchy (the fine level, and coarser ones for multigrid) and values. */
-static cb_result build_levels(const grid *g, cbi_hm_problem *p, const cb_harmonic_options *o,
+static cb_result build_levels(grid *g, cbi_hm_problem *p, const cb_harmonic_options *o,
                               cb_error *err)
 {
     p->nlev = 1;
-    cb_result rc = build_fine(g, p, err);
+    cb_result rc = g->unk ? build_fine_subcell(g, p, err) : build_fine(g, p, err);
     if (rc != CB_OK) return rc;
     if (o->solver == CB_SOLVER_MULTIGRID) {
         while (p->nlev < CB_HM_MAX_LEVELS && p->lev[p->nlev - 1].nunk > 256) {
@@ -1396,15 +1756,47 @@ static cb_result build_levels(const grid *g, cbi_hm_problem *p, const cb_harmoni
     return alloc_values(p, err);
 }
 
+/* Sub-cell boundary values: each fixed slot holds the cage's value at its
+ * crossing divided by the arm's theta (the stencil's weight of that arm);
+ * an arm that ends at a node without a crossing, the hat values nearest to
+ * that node. */
+static void subcell_values(const cb_mesh *cage, const grid *g, cbi_hm_problem *p)
+{
+    cbi_hm_level *l = &p->lev[0];
+    for (size_t k = 0; k < g->nfixed; k++) {
+        float *v = l->u + (l->nunk + k) * p->cp;
+        const float w = 1.0f / g->fix_theta[k];
+        if (g->fix_src[k] >= 0) {
+            const crossing *c = &g->cross[g->fix_src[k]];
+            const uint32_t *f = cage->tris + 3 * (size_t)c->tri;
+            for (int m = 0; m < 3; m++) v[f[m]] += c->bary[m] * w;
+            continue;
+        }
+        const size_t ci = (size_t)(-1 - g->fix_src[k]);
+        double x[3], b[3];
+        size_t t = 0;
+        cell_centre(g, (int)(ci % (size_t)g->n[0]),
+                    (int)((ci / (size_t)g->n[0]) % (size_t)g->n[1]),
+                    (int)(ci / ((size_t)g->n[0] * (size_t)g->n[1])), x);
+        cb_surface_closest(cage->verts, cage->tris, cage->ntris, x, &t, b);
+        for (int m = 0; m < 3; m++) v[cage->tris[3 * t + (size_t)m]] += (float)b[m] * w;
+    }
+}
+
 /* Boundary values: hat functions at the closest cage point. */
 static cb_result boundary_values(const cb_mesh *cage, const grid *g, cbi_hm_problem *p,
                                  const cb_harmonic_options *o, cb_error *err)
 {
     cbi_hm_level *l = &p->lev[0];
+    if (g->unk) {
+        subcell_values(cage, g, p);
+        return CB_OK;
+    }
+    const int linear = o->boundary == CB_BOUNDARY_LINEAR;
     vt_adj adj;
     memset(&adj, 0, sizeof adj);
     cb_result rc = CB_OK;
-    if (o->linear_boundary && (rc = adj_build(cage, &adj, err)) != CB_OK) {
+    if (linear && (rc = adj_build(cage, &adj, err)) != CB_OK) {
         adj_free(&adj);
         return rc;
     }
@@ -1422,7 +1814,7 @@ static cb_result boundary_values(const cb_mesh *cage, const grid *g, cbi_hm_prob
                              cage->verts + 3 * (size_t)f[2], b);
         float *v = l->u + (size_t)l->map[ci] * p->cp;
         for (int k = 0; k < 3; k++) v[f[k]] += (float)b[k];
-        if (o->linear_boundary) linear_boundary(cage, &adj, (size_t)g->tri[ci], c, b, scale, v);
+        if (linear) linear_boundary(cage, &adj, (size_t)g->tri[ci], c, b, scale, v);
     }
     adj_free(&adj);
     return CB_OK;
@@ -1505,6 +1897,7 @@ cb_result cbi_bind_harmonic(const cb_mesh *cage, const double *pts, size_t npts,
     p.cp = (p.c + CB_HM_LANES - 1) / CB_HM_LANES * CB_HM_LANES;
     size_t scratch = 0;
     rc = classify_grid(cage, &o, &g, &scratch, rep, err);
+    if (rc == CB_OK && o.boundary == CB_BOUNDARY_SUBCELL) rc = subcell_prepare(cage, &g, err);
     rep->t_classify = now_s() - t0;
     if (rc != CB_OK) goto cleanup;
     if ((rc = check_memory(&o, &g, &p, npts, scratch, rep, err)) != CB_OK) goto cleanup;
@@ -1540,5 +1933,9 @@ cleanup:
     free(g.type);
     free(g.dist2);
     free(g.tri);
+    free(g.unk);
+    free(g.cross);
+    free(g.fix_src);
+    free(g.fix_theta);
     return rc;
 }

@@ -28,6 +28,9 @@ typedef struct cbi_hm_level {
                         prolongation, bit b of the index = step along axis b */
     float *u;        /* nslots*cp */
     float *f;        /* nunk*cp right-hand side; NULL on level 0 (Laplace) */
+    float *diag;     /* level 0 of a sub-cell boundary: nunk diagonal entries
+                        (sum of the arms' 1 / theta; its fixed slots hold
+                        boundary values / theta); else NULL: 6 */
 } cbi_hm_level;
 
 typedef struct cbi_hm_problem {
@@ -43,7 +46,7 @@ extern const float cbi_hm_pro_weight[8];
  * (harmonic_cl.c). ctx is the implementation's state.
  *
  * Red-black Gauss-Seidel leaves the residual of the colour it just updated
- * at zero (in exact arithmetic: u = (sum of neighbours + f) / 6 there), and
+ * at zero (in exact arithmetic: u = (sum of neighbours + f) / diag there), and
  * a red update does not read the old red value. The V-cycle exploits both:
  * pre-smoothing ends with a black half sweep, so the restriction needs the
  * residuals of red children only; post-smoothing starts with a red half

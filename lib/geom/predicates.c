@@ -192,3 +192,35 @@ int cbi_orient2d(const double a[2], const double b[2], const double c[2])
     int mlen = minor2(ac[0], ac[1], bc[0], bc[1], m);
     return expansion_sign(mlen, m);
 }
+
+/* orient2d(a, b, p + (eps, eps^2)): the determinant is linear in p, so a zero
+ * is broken by its derivative along the first coordinate, a1 - b1, then along
+ * the second, b0 - a0 (signs of differences of doubles are exact). */
+static int orient2d_sos(const double a[2], const double b[2], const double p[2])
+{
+    int s = cbi_orient2d(a, b, p);
+    if (s) return s;
+    if (a[1] != b[1]) return a[1] > b[1] ? 1 : -1;
+    if (a[0] != b[0]) return b[0] > a[0] ? 1 : -1;
+    return 0;
+}
+
+int cbi_axis_line_crosses(int axis, const double p[3], const double t0[3], const double t1[3],
+                          const double t2[3], double bary[3])
+{
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    const double a[2] = {t0[u], t0[v]}, b[2] = {t1[u], t1[v]}, c[2] = {t2[u], t2[v]};
+    const double q[2] = {p[u], p[v]};
+    int s0 = orient2d_sos(b, c, q), s1 = orient2d_sos(c, a, q), s2 = orient2d_sos(a, b, q);
+    if (!s0 || s0 != s1 || s0 != s2) return 0;
+    double w[3] = {(b[0] - q[0]) * (c[1] - q[1]) - (b[1] - q[1]) * (c[0] - q[0]),
+                   (c[0] - q[0]) * (a[1] - q[1]) - (c[1] - q[1]) * (a[0] - q[0]),
+                   (a[0] - q[0]) * (b[1] - q[1]) - (a[1] - q[1]) * (b[0] - q[0])};
+    double sum = 0;
+    for (int k = 0; k < 3; k++) {
+        w[k] = s0 > 0 ? fmax(w[k], 0.0) : fmax(-w[k], 0.0);
+        sum += w[k];
+    }
+    for (int k = 0; k < 3; k++) bary[k] = sum > 0 ? w[k] / sum : 1.0 / 3;
+    return s0;
+}

@@ -16,4 +16,16 @@ int cbi_orient3d(const double a[3], const double b[3], const double c[3], const 
  * counter-clockwise. */
 int cbi_orient2d(const double a[2], const double b[2], const double c[2]);
 
+/* Does the line through p parallel to coordinate axis `axis` cross triangle
+ * t0 t1 t2? Decided exactly on the line moved by the symbolic perturbation
+ * (eps, eps^2) in the two other coordinates (Edelsbrunner and Muecke,
+ * "Simulation of Simplicity", 1990), so that a line through a shared edge or
+ * vertex of a closed surface crosses it exactly once, and a triangle that
+ * contains the line's direction is never crossed. Returns +1 or -1 (the
+ * orientation of the projected triangle) on a crossing, with bary the
+ * barycentric coordinates of the crossing (rounded, >= 0, summing to 1),
+ * else 0. */
+int cbi_axis_line_crosses(int axis, const double p[3], const double t0[3], const double t1[3],
+                          const double t2[3], double bary[3]);
+
 #endif

@@ -694,35 +694,48 @@ typedef enum cb_harmonic_solver {
     CB_SOLVER_JACOBI         /* plain Jacobi averaging, as in the thesis */
 } cb_harmonic_solver;
 
+/* Where the grid meets the cage (cb_harmonic_options.boundary). */
+typedef enum cb_harmonic_boundary {
+    CB_BOUNDARY_HAT = 0, /* whole cells: the cells a cage face passes through
+                            hold the hat functions at the closest cage point
+                            (the thesis); weights >= 0 (maximum principle) */
+    CB_BOUNDARY_LINEAR,  /* whole cells, each value corrected (over the
+                            triangle's vertex neighbourhood) to reproduce the
+                            cell centre: linear precision up to the solver
+                            tolerance, weights slightly negative at most */
+    CB_BOUNDARY_SUBCELL  /* sub-cell: every grid edge that crosses the cage
+                            ends at the crossing, with the cage's values
+                            there (the face's own interpolant); second order
+                            in the cell size, linear precision up to the
+                            solver tolerance, weights >= 0 (docs/REFERENCES.md,
+                            T3) */
+} cb_harmonic_boundary;
+
 typedef struct cb_harmonic_options {
     int resolution;   /* cells along the longest side, default 64, 16..256 */
     double tolerance; /* relative residual |r|/|r0|, default 1e-6,
                          [1e-12, 0.1] */
     cb_harmonic_solver solver;
-    int max_iterations;      /* V-cycles / CG iterations / sweeps; default
-                                100 / 5000 / 100000 */
-    size_t max_memory;       /* bytes, default 2 GiB; CB_ERR_LIMIT above */
-    int exact_correction;    /* nonzero: smallest weighted change restoring
-                                sum w = 1 and sum w v = p
-                                (docs/REFERENCES.md, T1). The method
-                                registry's default (cb_method_params_init:
-                                the CLI, the daemon) is 1; a zeroed struct
-                                keeps the grid values (0) */
-    cb_cl_engine *cl_engine; /* run the multigrid or Jacobi
-                                solve on that OpenCL device (kernels/harmonic.cl,
-                                fp32 grid values; report on_device = 1); CG has
-                                no device version: CB_ERR_UNSUPPORTED. NULL: CPU.
-                                Classification, boundary values and sampling
-                                stay on the CPU either way. */
-    int linear_boundary;     /* default 0 (hat). Nonzero: boundary cells hold the hat values at
-                                the closest cage point plus the smallest change
-                                (over that triangle's vertex neighbourhood)
-                                that reproduces the cell centre exactly; gives
-                                linear precision up to the solver tolerance,
-                                but boundary values (and so weights) can go
-                                slightly negative. Zero: the thesis's hat
-                                values, weights >= 0 (maximum principle). */
-    cb_progress_fn progress; /* stage "harmonic", done/total iterations */
+    int max_iterations;            /* V-cycles / CG iterations / sweeps; default
+                                      100 / 5000 / 100000 */
+    size_t max_memory;             /* bytes, default 2 GiB; CB_ERR_LIMIT above */
+    int exact_correction;          /* nonzero: smallest weighted change restoring
+                                      sum w = 1 and sum w v = p
+                                      (docs/REFERENCES.md, T1). The method
+                                      registry's default (cb_method_params_init:
+                                      the CLI, the daemon) is 1; a zeroed struct
+                                      keeps the grid values (0) */
+    cb_cl_engine *cl_engine;       /* run the multigrid or Jacobi
+                                      solve on that OpenCL device (kernels/harmonic.cl,
+                                      fp32 grid values; report on_device = 1); CG has
+                                      no device version: CB_ERR_UNSUPPORTED. NULL: CPU.
+                                      Classification, boundary values and sampling
+                                      stay on the CPU either way. */
+    cb_harmonic_boundary boundary; /* see the enum; a zeroed struct: hat. The
+                                      method registry's default
+                                      (cb_method_params_init: the CLI, the
+                                      daemon) is CB_BOUNDARY_SUBCELL */
+    cb_progress_fn progress;       /* stage "harmonic", done/total iterations */
     void *progress_user;
     int threads; /* CPU solver threads; 0: all online cores (at
                     most 16); the device solver ignores it */

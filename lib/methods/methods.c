@@ -13,6 +13,7 @@
 #include <string.h>
 
 _Static_assert(sizeof(cb_harmonic_solver) == sizeof(int) &&
+                   sizeof(cb_harmonic_boundary) == sizeof(int) &&
                    sizeof(cb_imvc_distance) == sizeof(int) &&
                    sizeof(cb_imvc_correction) == sizeof(int),
                "choice parameters are written through an int");
@@ -53,9 +54,12 @@ static const param_row harmonic_params[] = {
       "one of multigrid, cg, jacobi", "multigrid V-cycles, conjugate gradients or Jacobi sweeps",
       0},
      HARM(solver), CB_FIELD_INT},
-    {{"boundary", "--boundary", CB_PARAM_CHOICE, 0, 0, 0, 0, 0, {"hat", "linear", NULL},
-      "one of hat, linear", "boundary cell values: hat functions, or linearly precise", 0},
-     HARM(linear_boundary), CB_FIELD_INT},
+    /* subcell by default: second order, and linearly precise */
+    {{"boundary", "--boundary", CB_PARAM_CHOICE, 2, 0, 0, 0, 0,
+      {"hat", "linear", "subcell", NULL}, "one of hat, linear, subcell",
+      "subcell (default): grid edges end where they cross the cage; hat, linear: whole "
+      "boundary cells", 0},
+     HARM(boundary), CB_FIELD_INT},
     /* exact by default: the default binding reproduces the rest pose */
     {{"correction", "--correction", CB_PARAM_CHOICE, 1, 0, 0, 0, 0, {"none", "exact", NULL},
       "one of none, exact", "exact (default): smallest change restoring linear precision", 0},

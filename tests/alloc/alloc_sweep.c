@@ -417,7 +417,7 @@ static cb_result harmonic(long n, cb_harmonic_solver solver, int threads, int li
     cb_harmonic_options o = {.resolution = 16,
                              .solver = solver,
                              .threads = threads,
-                             .linear_boundary = linear,
+                             .boundary = linear ? CB_BOUNDARY_LINEAR : CB_BOUNDARY_HAT,
                              .max_iterations = solver == CB_SOLVER_JACOBI ? 50 : 0,
                              .tolerance = solver == CB_SOLVER_JACOBI ? 0.05 : 0};
     cb_weights w;
