@@ -12,6 +12,7 @@
 #include "core/internal.h"
 #include "fixtures.h"
 #include "geom/geom.h"
+#include "geom/predicates.h"
 
 /* Two triangles sharing the edge 0-2: five edges, the shared one listing
  * both triangles with the vertex opposite it in each. */
@@ -139,6 +140,46 @@ static void solve4_solves_with_pivoting_and_refuses_small_pivots(void **state)
     assert_true(x[2] == 0x1p40);
 }
 
+static void axis_lines_cross_a_closed_cage_an_even_number_of_times_through_edges_and_corners(
+    void **state)
+{
+    /* The triangulated cube [-1, 1]^3 and an icosphere: lines along each
+     * axis through face interiors, through the faces' diagonals, through
+     * edges and corners. Every line crosses an even number of times with
+     * orientations that cancel, and a line through the inside of the
+     * projection exactly twice: the perturbed line never counts a shared
+     * edge twice or not at all. */
+    (void)state;
+    for (int m = 0; m < 2; m++) {
+        cb_mesh cage = {0};
+        assert_int_equal(m ? fx_icosphere(&cage, 1, 1.0) : fx_cube(&cage, -1, 1), CB_OK);
+        for (int a = 0; a < 3; a++)
+            for (int i = -4; i <= 4; i++)
+                for (int j = -4; j <= 4; j++) {
+                    double p[3] = {0, 0, 0};
+                    p[(a + 1) % 3] = 0.25 * i;
+                    p[(a + 2) % 3] = 0.25 * j;
+                    int count = 0, sum = 0;
+                    for (size_t t = 0; t < cage.ntris; t++) {
+                        const uint32_t *f = cage.tris + 3 * t;
+                        double b[3];
+                        int s = cbi_axis_line_crosses(a, p, cage.verts + 3 * (size_t)f[0],
+                                                      cage.verts + 3 * (size_t)f[1],
+                                                      cage.verts + 3 * (size_t)f[2], b);
+                        if (!s) continue;
+                        count++, sum += s;
+                        assert_true(b[0] >= 0 && b[1] >= 0 && b[2] >= 0);
+                        assert_true(fabs(b[0] + b[1] + b[2] - 1) < 1e-12);
+                    }
+                    assert_int_equal(sum, 0);
+                    if (m == 0 && abs(i) < 4 && abs(j) < 4) assert_int_equal(count, 2);
+                    if (m == 0 && (abs(i) > 4 || abs(j) > 4)) assert_int_equal(count, 0);
+                    assert_true(count == 0 || count == 2);
+                }
+        cb_mesh_free(&cage);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -148,6 +189,8 @@ int main(void)
         cmocka_unit_test(triangle_closest_reaches_every_vertex_edge_and_the_face),
         cmocka_unit_test(face_frame_reproduces_the_point),
         cmocka_unit_test(solve4_solves_with_pivoting_and_refuses_small_pivots),
+        cmocka_unit_test(
+            axis_lines_cross_a_closed_cage_an_even_number_of_times_through_edges_and_corners),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
