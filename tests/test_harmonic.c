@@ -454,6 +454,62 @@ static void sub_cell_boundary_is_exact_where_the_cage_meets_grid_nodes(void **st
     assert_true(dist[0] < 2 * dist[1]);
 }
 
+static void quad_faces_take_their_own_mean_value_interpolant_not_a_triangulation(void **state)
+{
+    /* A cube of 6 quads, mirrored x -> -x: the mirror swaps the diagonals a
+     * triangulation picks, not the quads. With the polygons' own values the
+     * weights are mirror-symmetric up to the solver; with the triangles
+     * they are not. */
+    (void)state;
+    static const char obj[] = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\n"
+                              "v -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+                              "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 "
+                              "8\n";
+    cb_mesh quads = {0};
+    cb_error e;
+    assert_int_equal(
+        cb_mesh_read_memory(obj, sizeof obj - 1, CB_FMT_OBJ, "cube.obj", NULL, &quads, &e),
+        CB_OK);
+    assert_int_equal(quads.nfaces, 6);
+    cb_mesh tris = {
+        .nverts = quads.nverts, .verts = quads.verts, .ntris = quads.ntris, .tris = quads.tris};
+    int mirror[8];
+    for (int k = 0; k < 8; k++)
+        for (int j = 0; j < 8; j++)
+            if (quads.verts[3 * j] == -quads.verts[3 * k] &&
+                quads.verts[3 * j + 1] == quads.verts[3 * k + 1] &&
+                quads.verts[3 * j + 2] == quads.verts[3 * k + 2])
+                mirror[k] = j;
+    const size_t n = 100;
+    double *pts = inside_points(&quads, 2 * n, 0.0, 51);
+    for (size_t i = 0; i < n; i++) { /* second half: the mirror images */
+        memcpy(pts + 3 * (n + i), pts + 3 * i, 3 * sizeof *pts);
+        pts[3 * (n + i)] = -pts[3 * i];
+    }
+    double asym[2];
+    for (int c = 0; c < 2; c++) {
+        cb_harmonic_options o = {
+            .resolution = 16, .tolerance = 1e-7, .boundary = CB_BOUNDARY_SUBCELL};
+        cb_weights w;
+        assert_int_equal(cb_bind_harmonic(c ? &tris : &quads, pts, 2 * n, &o, &w, NULL, &e),
+                         CB_OK);
+        double pou, lin;
+        identities(&w, &quads, pts, &pou, &lin);
+        assert_true(lin < 3e-5); /* planar quads: still linearly precise */
+        asym[c] = 0;
+        for (size_t i = 0; i < n; i++)
+            for (int k = 0; k < 8; k++)
+                asym[c] = fmax(asym[c], fabs(w.w[i * 8 + (size_t)k] -
+                                             w.w[(n + i) * 8 + (size_t)mirror[k]]));
+        cb_weights_free(&w);
+    }
+    print_message("mirror asymmetry: quads %.3g, triangles %.3g\n", asym[0], asym[1]);
+    assert_true(asym[0] < 1e-4);
+    assert_true(asym[1] > 10 * asym[0]);
+    free(pts);
+    cb_mesh_free(&quads);
+}
+
 static void points_outside_the_cage_get_nearest_hat_values(void **state)
 {
     cb_mesh cage = {0};
@@ -619,6 +675,7 @@ int main(void)
         cmocka_unit_test(sub_cell_boundary_reproduces_linear_functions_at_any_resolution),
         cmocka_unit_test(sub_cell_boundary_converges_at_second_order_on_an_icosahedron),
         cmocka_unit_test(sub_cell_boundary_is_exact_where_the_cage_meets_grid_nodes),
+        cmocka_unit_test(quad_faces_take_their_own_mean_value_interpolant_not_a_triangulation),
         cmocka_unit_test(points_outside_the_cage_get_nearest_hat_values),
         cmocka_unit_test(bad_arguments_are_refused_with_clear_errors),
         cmocka_unit_test(cpu_threads_give_the_weights_of_one_thread),

@@ -1756,20 +1756,110 @@ static cb_result build_levels(grid *g, cbi_hm_problem *p, const cb_harmonic_opti
     return alloc_values(p, err);
 }
 
+/* Mean value coordinates of x in the planar polygon q (n 2D corners; Hormann
+ * and Floater, "Mean value coordinates for arbitrary planar polygons", ACM TOG
+ * 25, 2006: tan(alpha_i / 2) = (r_i r_i+1 - D_i) / det_i), linear on an edge
+ * x lies on, the corner's own at a corner. Into w (n doubles). */
+static void polygon_mvc(const double *q, size_t n, const double x[2], double *w)
+{
+    double sum = 0;
+    for (size_t i = 0; i < n; i++) {
+        const size_t j = (i + 1) % n;
+        const double s0[2] = {q[2 * i] - x[0], q[2 * i + 1] - x[1]},
+                     s1[2] = {q[2 * j] - x[0], q[2 * j + 1] - x[1]};
+        const double r0 = hypot(s0[0], s0[1]), r1 = hypot(s1[0], s1[1]);
+        const double det = s0[0] * s1[1] - s0[1] * s1[0], dt = s0[0] * s1[0] + s0[1] * s1[1];
+        if (r0 == 0 || (det == 0 && dt < 0)) { /* at corner i, or on edge i */
+            memset(w, 0, n * sizeof *w);
+            w[i] = r0 == 0 ? 1 : r1 / (r0 + r1);
+            if (r0 != 0) w[j] = r0 / (r0 + r1);
+            return;
+        }
+        /* tan of half the angle at x spanned by edge i, kept in w[j] for now */
+        w[j] = det == 0 ? 0 : (r0 * r1 - dt) / det;
+    }
+    /* w[i] = (tan_{i-1} + tan_i) / r_i: tan_i sits in w[i+1], tan_{i-1} in w[i] */
+    double first = w[0], prev = w[0];
+    for (size_t i = 0; i < n; i++) {
+        const double ti = i + 1 < n ? w[i + 1] : first,
+                     r = hypot(q[2 * i] - x[0], q[2 * i + 1] - x[1]);
+        w[i] = (prev + ti) / r;
+        prev = ti;
+        sum += w[i];
+    }
+    for (size_t i = 0; i < n; i++) w[i] = sum != 0 ? w[i] / sum : 1.0 / (double)n;
+}
+
+/* Adds s times the cage's value at the point of triangle t with barycentric
+ * coordinates b into v: the triangle's b, or for a triangle of a polygon
+ * face, the polygon's mean value coordinates after projecting it and the
+ * point onto its Newell plane (non-planar polygons included). Mean value
+ * coordinates are those of Blender's Mesh Deform on polygons, are linear on
+ * each edge (so they agree with the neighbouring face there) and reproduce
+ * linear functions on planar polygons of any degree, where bilinear values
+ * would serve quads only. scratch: 3 doubles per corner of the largest face. */
+static void face_value(const cb_mesh *cage, size_t t, const double b[3], float s, float *v,
+                       double *scratch)
+{
+    const uint32_t *tri = cage->tris + 3 * t, *c = NULL;
+    size_t n = cage->tri_face ? cb_mesh_face(cage, cb_mesh_tri_face(cage, t), &c, NULL) : 3;
+    if (n <= 3 || !c) {
+        for (int m = 0; m < 3; m++) v[tri[m]] += (float)b[m] * s;
+        return;
+    }
+    double x[3] = {0, 0, 0}, nrm[3] = {0, 0, 0};
+    for (int m = 0; m < 3; m++)
+        for (int a = 0; a < 3; a++) x[a] += b[m] * cage->verts[3 * (size_t)tri[m] + (size_t)a];
+    for (size_t i = 0; i < n; i++) { /* Newell */
+        const double *p = cage->verts + 3 * (size_t)c[i],
+                     *q = cage->verts + 3 * (size_t)c[(i + 1) % n];
+        nrm[0] += (p[1] - q[1]) * (p[2] + q[2]);
+        nrm[1] += (p[2] - q[2]) * (p[0] + q[0]);
+        nrm[2] += (p[0] - q[0]) * (p[1] + q[1]);
+    }
+    double len = sqrt(dot3(nrm, nrm));
+    if (!(len > 0)) {
+        for (int m = 0; m < 3; m++) v[tri[m]] += (float)b[m] * s;
+        return;
+    }
+    for (int a = 0; a < 3; a++) nrm[a] /= len;
+    double e1[3], e2[3],
+        ref[3] = {fabs(nrm[0]) < 0.9 ? 1.0 : 0.0, fabs(nrm[0]) < 0.9 ? 0.0 : 1.0, 0};
+    cross3(nrm, ref, e1);
+    double l1 = sqrt(dot3(e1, e1));
+    for (int a = 0; a < 3; a++) e1[a] /= l1;
+    cross3(nrm, e1, e2);
+    double *q2 = scratch, *w = scratch + 2 * n, x2[2] = {dot3(x, e1), dot3(x, e2)};
+    for (size_t i = 0; i < n; i++) {
+        const double *p = cage->verts + 3 * (size_t)c[i];
+        q2[2 * i] = dot3(p, e1), q2[2 * i + 1] = dot3(p, e2);
+    }
+    polygon_mvc(q2, n, x2, w);
+    for (size_t i = 0; i < n; i++) v[c[i]] += (float)w[i] * s;
+}
+
 /* Sub-cell boundary values: each fixed slot holds the cage's value at its
- * crossing divided by the arm's theta (the stencil's weight of that arm);
- * an arm that ends at a node without a crossing, the hat values nearest to
- * that node. */
-static void subcell_values(const cb_mesh *cage, const grid *g, cbi_hm_problem *p)
+ * crossing (face_value) divided by the arm's theta (the stencil's weight of
+ * that arm); an arm that ends at a node without a crossing, the value at the
+ * cage point nearest to that node. */
+static cb_result subcell_values(const cb_mesh *cage, const grid *g, cbi_hm_problem *p,
+                                cb_error *err)
 {
     cbi_hm_level *l = &p->lev[0];
+    size_t maxdeg = 3;
+    for (size_t f = 0; cage->tri_face && f < cage->nfaces; f++) {
+        size_t n = cage->face_start[f + 1] - cage->face_start[f];
+        if (n > maxdeg) maxdeg = n;
+    }
+    double *scratch = cbi_alloc_array(3 * maxdeg, sizeof *scratch);
+    if (!scratch) return cbi_err(err, CB_ERR_NOMEM, "harmonic: out of memory");
     for (size_t k = 0; k < g->nfixed; k++) {
         float *v = l->u + (l->nunk + k) * p->cp;
         const float w = 1.0f / g->fix_theta[k];
         if (g->fix_src[k] >= 0) {
             const crossing *c = &g->cross[g->fix_src[k]];
-            const uint32_t *f = cage->tris + 3 * (size_t)c->tri;
-            for (int m = 0; m < 3; m++) v[f[m]] += c->bary[m] * w;
+            const double b[3] = {c->bary[0], c->bary[1], c->bary[2]};
+            face_value(cage, (size_t)c->tri, b, w, v, scratch);
             continue;
         }
         const size_t ci = (size_t)(-1 - g->fix_src[k]);
@@ -1779,8 +1869,10 @@ static void subcell_values(const cb_mesh *cage, const grid *g, cbi_hm_problem *p
                     (int)((ci / (size_t)g->n[0]) % (size_t)g->n[1]),
                     (int)(ci / ((size_t)g->n[0] * (size_t)g->n[1])), x);
         cb_surface_closest(cage->verts, cage->tris, cage->ntris, x, &t, b);
-        for (int m = 0; m < 3; m++) v[cage->tris[3 * t + (size_t)m]] += (float)b[m] * w;
+        face_value(cage, t, b, w, v, scratch);
     }
+    free(scratch);
+    return CB_OK;
 }
 
 /* Boundary values: hat functions at the closest cage point. */
@@ -1788,10 +1880,7 @@ static cb_result boundary_values(const cb_mesh *cage, const grid *g, cbi_hm_prob
                                  const cb_harmonic_options *o, cb_error *err)
 {
     cbi_hm_level *l = &p->lev[0];
-    if (g->unk) {
-        subcell_values(cage, g, p);
-        return CB_OK;
-    }
+    if (g->unk) return subcell_values(cage, g, p, err);
     const int linear = o->boundary == CB_BOUNDARY_LINEAR;
     vt_adj adj;
     memset(&adj, 0, sizeof adj);
