@@ -318,8 +318,8 @@ static int convergence(void)
                   {"rounded box (56, triangulated)", &tri, model.verts, model.nverts}};
     printf("\nconvergence, --correction none: mean distance of the deformed model "
            "(displacement "
-           "form) / model diagonal, to cagebind sub-cell res %d and to Blender Mesh Deform "
-           "precision 7\n",
+           "form) / model diagonal, to cagebind sub-cell res %d and to Blender Mesh Deform's "
+           "highest precision run\n",
            REF_RES);
     printf("%-31s %-14s %9s %11s %11s\n", "cage", "run", "bind_s", "vs_res128", "vs_blender");
     for (int c = 0; c < 4; c++) {
@@ -360,7 +360,8 @@ static int convergence(void)
                    mean_dist(bl[k], ref, n, diag), mean_dist(bl[k], top, n, diag));
         }
         if (!have_bl)
-            printf("%-31s (blender not on PATH or failed: no Mesh Deform rows)\n",
+            printf("%-31s (no Mesh Deform rows: blender missing or failed, or "
+                   "CB_BENCH_BLENDER=none)\n",
                    cases[c].name);
         fflush(stdout);
         free(def), free(ref), free(cur);

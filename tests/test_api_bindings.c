@@ -345,9 +345,25 @@ static void harmonic_and_imvc_bindings_are_partitions_of_unity_with_reports(void
     json_t *pa = json_object_get(b, "params");
     assert_int_equal(json_integer_value(json_object_get(pa, "resolution")), 16);
     assert_string_equal(jstr(pa, "solver"), "multigrid");
-    assert_string_equal(jstr(pa, "boundary"), "hat");
-    assert_string_equal(jstr(pa, "correction"), "none");
+    assert_string_equal(jstr(pa, "boundary"), "subcell");
+    assert_string_equal(jstr(pa, "correction"), "exact");
+    /* The defaults reproduce the rest pose, with small negative weights at
+     * most. */
+    for (size_t i = 0; i < N; i++)
+        for (int k = 0; k < 3; k++) {
+            double x = 0;
+            for (size_t c = 0; c < C; c++) x += w[i * C + c] * p.cage.verts[3 * c + k];
+            assert_true(fabs(x - p.mesh.verts[3 * i + k]) < 1e-9);
+        }
+    for (size_t i = 0; i < N * C; i++) assert_true(w[i] >= -1e-2);
+    free(w);
+    delete_path("bindings", jstr(b, "id"));
+    json_decref(b);
     /* The hat boundary keeps harmonic weights in [0, 1] (maximum principle). */
+    b = bind_affine(&p, "harmonic",
+                    "{\"resolution\":16,\"tolerance\":1e-5,\"boundary\":\"hat\","
+                    "\"correction\":\"none\"}",
+                    &w, &C);
     for (size_t i = 0; i < N * C; i++) assert_true(w[i] >= -1e-12 && w[i] <= 1 + 1e-12);
     free(w);
     delete_path("bindings", jstr(b, "id"));
@@ -388,8 +404,8 @@ static void harmonic_defaults_and_explicit_defaults_are_one_binding(void **state
     json_t *a = post_binding_json(&p, "harmonic", "{}", &st1, NULL);
     json_t *b = post_binding_json(&p, "harmonic",
                                   "{\"solver\":\"multigrid\",\"tolerance\":1e-6,"
-                                  "\"resolution\":64,\"correction\":\"none\",\"boundary\":"
-                                  "\"hat\"}",
+                                  "\"resolution\":64,\"correction\":\"exact\",\"boundary\":"
+                                  "\"subcell\"}",
                                   &st2, NULL);
     assert_int_equal(st1, 202);
     assert_true(st2 == 202 || st2 == 303);

@@ -5,7 +5,9 @@
  * their centres); boundary cells hold the cage's hat functions at the
  * closest cage point to their centre; interior cells solve the 7-point
  * Laplace equation for all cage vertices at once; points read the grid
- * trilinearly.
+ * trilinearly. The default sub-cell boundary instead ends each stencil arm
+ * where its grid edge crosses the cage (Gibou et al. 2002; docs/REFERENCES.md,
+ * T3).
  *
  * Solver (docs/REFERENCES.md, T2): plain Jacobi needs O(n^2) sweeps, so the
  * default is a cell-centred geometric multigrid on the masked grid —
