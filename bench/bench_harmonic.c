@@ -76,7 +76,9 @@ static int run(const cb_mesh *cage, const cb_mesh *model, int res, cb_harmonic_s
  * res 32/64/128 with both boundaries and --correction none, against the
  * finest run (sub-cell, REF_RES) and, when blender is on PATH, against
  * Blender's Mesh Deform at its highest precision run (CB_BENCH_BLENDER,
- * default 5,6,7), with each precision's bind time in the same run. */
+ * default 5,6,7), with each precision's bind time in the same run.
+ * CB_BENCH_CASE=k runs case k (0..3) alone, CB_BENCH_TOLERANCE sets the
+ * solver's tolerance (default 1e-6). */
 
 #define REF_RES 128
 
@@ -158,6 +160,7 @@ static int harmonic_deformed(const cb_mesh *cage, const double *cage_def, const 
                              double *secs)
 {
     cb_harmonic_options o = {.resolution = res, .boundary = b};
+    if (getenv("CB_BENCH_TOLERANCE")) o.tolerance = atof(getenv("CB_BENCH_TOLERANCE"));
     cb_weights w;
     cb_error e;
     cb_harmonic_report r;
@@ -322,7 +325,9 @@ static int convergence(void)
            "highest precision run\n",
            REF_RES);
     printf("%-31s %-14s %9s %11s %11s\n", "cage", "run", "bind_s", "vs_res128", "vs_blender");
+    const char *only = getenv("CB_BENCH_CASE");
     for (int c = 0; c < 4; c++) {
+        if (only && atoi(only) != c) continue;
         const size_t n = cases[c].n;
         const cb_mesh *cage = cases[c].cage;
         double diag = cb_points_diagonal(cases[c].pts, n);
