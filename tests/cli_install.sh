@@ -73,9 +73,21 @@ check "the program needs $soname" grep -q "NEEDED.*\[$soname\]" <(readelf -d "$T
 # library (no kernel directory, no program cache of an earlier run).
 opencl=""
 if "$BUILD/cagebind" devices 2>/dev/null | grep -q '^[0-9][0-9]*: '; then opencl=--opencl; fi
+# Under ASan the OpenCL run does not check leaks: PoCL's device threads are
+# still running at exit, and LeakSanitizer's tracer now and then crashes on
+# them ("Tracer caught signal 11"). The CPU run just below checks them.
+leaks=""
+if [ -n "$san" ] && [ -n "$opencl" ]; then
+    leaks="detect_leaks=0"
+    (cd "$T" && LD_LIBRARY_PATH="$P/lib" ./check_shared) >"$T/run_cpu.log" 2>&1
+    check "the program runs on the installed shared library (CPU, leaks checked)" test $? -eq 0 ||
+        tail -n 20 "$T/run_cpu.log" | sed 's/^/# /'
+fi
 (cd "$T" && LD_LIBRARY_PATH="$P/lib" CAGEBIND_CACHE_DIR="$T/cl-cache" \
+    ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}${leaks:-detect_leaks=1}" \
     env -u CAGEBIND_KERNEL_DIR ./check_shared $opencl) >"$T/run_shared.log" 2>&1
 rc=$?
+[ $rc -eq 0 ] || tail -n 8 "$T/run_shared.log" | sed 's/^/# /'
 sed -n 's/^\(not \)*ok - /&shared: /p; /^#/p' "$T/run_shared.log" | while read -r l; do echo "$l"; done
 grep -q '^not ok' "$T/run_shared.log" && failed=$((failed + 1))
 check "the program runs on the installed shared library" test $rc -eq 0
