@@ -35,11 +35,15 @@ seed=()
 [ "${CB_ST_SEED:-1}" = random ] || seed=(--seed "${CB_ST_SEED:-1}")
 mkdir -p "$T/report"
 cd "$T" || exit 1
+# One worker: with two, hypothesis now and then fails inside CPython's ast
+# module ("AST constructor recursion depth mismatch", its lambda
+# descriptions parsed from two threads at once), an error of the tool, not
+# an answer of the daemon.
 SCHEMATHESIS_HOOKS="$here/schemathesis/hooks.py" \
     "$st" --no-color --config-file "$here/schemathesis/schemathesis.toml" \
     run "$URL/v1/openapi.yaml" \
     --checks all --max-examples "${CB_ST_EXAMPLES:-30}" "${seed[@]}" \
-    --workers 2 --request-timeout 60 --request-retries 2 \
+    --workers 1 --request-timeout 60 --request-retries 2 \
     --report junit --report-dir "$T/report" >"$T/run.log" 2>&1
 rc=$?
 # Schemathesis's own report, less its pytest-style closing rule ("=== 1
